@@ -1,0 +1,676 @@
+"""Frequency-domain fit of integrator-lag plants a/(s(s+b)) from input/output records.
+
+This is the Golubev--Horowitz step of the paper (Sec. 2 and 4.2): a transfer function is
+obtained by least squares in the frequency domain between the transforms of a recorded
+output and the input that produced it.  Here it is done for the element form used by the
+paper, ``P(s) = a / (s (s + b))``, for one input and one output (:func:`fit_integrator_lag`)
+and for a two-input two-output plant in which every output is explained by both inputs
+(:func:`fit_mimo_integrator_lag`).
+
+Method
+------
+For a record on ``[0, T]`` the finite Fourier transform ``X(w) = int_0^T x(t) exp(-jwt) dt``
+of a signal obeying ``y'' + b y' = a u`` satisfies exactly (integration by parts)
+
+.. math::
+
+    s (s + b) Y(w) = a U(w) + n_0 + n_1 s - e^{-sT} (m_0 + m_1 s),   s = jw,
+
+where the four real numbers ``n_0, n_1, m_0, m_1`` collect the boundary values
+``y(0), y'(0), y(T), y'(T)`` (e.g. ``n_1 = y(0)``, ``n_0 = y'(0) + b y(0)``).  A record that
+is not periodic, such as a rest-to-rest motion with ``y(T) != y(0)``, therefore has no
+leakage error provided these *transient terms* are kept.  They are fitted as nuisance
+parameters together with ``a`` (the idea of the transient term of frequency-domain system
+identification), so neither the end values nor the end velocities of the record need to be
+known or zero.
+
+The fit proceeds in two stages:
+
+1. equation error (linear least squares):
+   ``a U - b sY + n_0 + n_1 s - e^{-sT}(m_0 + m_1 s) = s^2 Y`` with each frequency scaled by
+   ``1 / |s^2 Y|`` (relative equation error);
+2. output error by variable projection: for a trial ``b`` the model
+   ``Y_hat = (a U + transient) / (s (s + b))`` is linear in ``a`` and the transient terms,
+   which are solved for; ``b`` is then refined by ``scipy.optimize.least_squares``.  The
+   residual ``Y - Y_hat`` at every frequency is divided by ``max(|Y_1(w)|, floor)``, where
+   ``Y_1`` is the stage-1 model output, so each frequency of the band counts by its relative
+   error (the quantity a QFT template depends on) without weights that follow the noise.
+
+For two inputs each output row ``y_i = P_i1 u_1 + P_i2 u_2`` has its own ``b_i1, b_i2``; the
+transient terms of the row then have a common denominator ``s (s + b_i1)(s + b_i2)`` with a
+second-degree numerator, again linear nuisance parameters.  The row is started from a fit
+with a common ``b`` (linear) and refined over ``(b_i1, b_i2)`` by variable projection.
+
+Limits
+------
+* The model is exact only for linear data; for the nonlinear arm the fitted ``(a, b)`` depend
+  on the band and the weighting and describe the record in a least-squares sense only.
+* ``a`` and ``b`` are well determined only if the input excites the band where
+  ``s (s + b)`` deviates from ``s^2``; for ``b`` much smaller than the lowest frequency of
+  the band the data only bound ``b`` (it is then close to a double integrator).
+* The two-input fit needs inputs that are not proportional to each other over the band;
+  :func:`input_condition_number` measures this and the fit refuses ill-posed data.
+* Transforms are computed with composite Simpson quadrature on the samples; the
+  discretisation error is of order ``(w h)^4`` (``h`` the sample interval), so the default
+  band stops far below the Nyquist frequency.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+import numpy as np
+import pandas as pd
+from scipy import optimize, signal
+
+__all__ = [
+    "MIN_SAMPLES",
+    "MimoIntegratorLag",
+    "check_record",
+    "default_frequencies",
+    "equivalent_diagonal_fit",
+    "equivalent_diagonal_response",
+    "finite_fourier",
+    "fit_frequency_response",
+    "fit_integrator_lag",
+    "fit_mimo_integrator_lag",
+    "fit_percent",
+    "input_condition_number",
+    "integrator_lag_response",
+    "interval_hull",
+    "response_fit_percent",
+    "simulate_integrator_lag",
+]
+
+#: Fewest samples accepted in a record.
+MIN_SAMPLES = 64
+
+_ELEMENTS = (("P11", 0, 0), ("P12", 0, 1), ("P21", 1, 0), ("P22", 1, 1))
+
+
+# ----------------------------------------------------------------------------- validation
+def check_record(t, u, y, *, n_inputs=None, n_outputs=None):
+    """Validate a sampled record and return it as float arrays.
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+        Sample times in s; strictly increasing and uniformly spaced (relative spread of the
+        steps below 1e-6).
+    u : array_like, shape (N,) or (N, m)
+        Input samples (e.g. torque in N·m).  No input channel may be constant.
+    y : array_like, shape (N,) or (N, p)
+        Output samples (e.g. joint angle in rad).
+    n_inputs, n_outputs : int, optional
+        Required number of columns of ``u`` and ``y`` (1 means a 1-D array is expected).
+
+    Returns
+    -------
+    t, u, y : ndarray
+        ``t`` of shape (N,), ``u`` of shape (N, m), ``y`` of shape (N, p).
+
+    Raises
+    ------
+    ValueError
+        For mismatched lengths, non-finite values, fewer than :data:`MIN_SAMPLES` samples,
+        non-increasing or non-uniform time, a constant input or a wrong number of channels.
+    """
+    t = np.asarray(t, dtype=float)
+    u = np.asarray(u, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if t.ndim != 1:
+        raise ValueError(f"t must be a 1-D array of sample times, got shape {t.shape}")
+    for name, arr in (("u", u), ("y", y)):
+        if arr.ndim not in (1, 2):
+            raise ValueError(f"{name} must have shape (N,) or (N, channels), got {arr.shape}")
+        if arr.shape[0] != t.shape[0]:
+            raise ValueError(
+                f"length mismatch: t has {t.shape[0]} samples but {name} has {arr.shape[0]}; "
+                "pass one sample of every signal per time instant"
+            )
+    u2 = u.reshape(len(t), -1)
+    y2 = y.reshape(len(t), -1)
+    for name, arr, want in (("u", u2, n_inputs), ("y", y2, n_outputs)):
+        if want is not None and arr.shape[1] != want:
+            raise ValueError(f"{name} must have {want} channel(s), got {arr.shape[1]}")
+    if len(t) < MIN_SAMPLES:
+        raise ValueError(
+            f"record too short: {len(t)} samples, at least {MIN_SAMPLES} are needed; "
+            "sample faster or record longer"
+        )
+    for name, arr in (("t", t), ("u", u2), ("y", y2)):
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} contains NaN or infinite values")
+    dt = np.diff(t)
+    if np.any(dt <= 0):
+        raise ValueError("t must be strictly increasing")
+    h = (t[-1] - t[0]) / (len(t) - 1)
+    if np.max(np.abs(dt - h)) > 1e-6 * h:
+        raise ValueError(
+            "t must be uniformly sampled (steps differ by more than 1e-6 relative); "
+            "resample the record onto a uniform grid first"
+        )
+    scale = np.max(np.abs(u2), axis=0)
+    const = np.ptp(u2, axis=0) <= 1e-12 * np.maximum(scale, 1e-300)
+    if np.any(const):
+        raise ValueError(
+            f"input channel(s) {np.flatnonzero(const).tolist()} of u are constant; "
+            "a constant input carries no information on the dynamics"
+        )
+    return t, u2, y2
+
+
+def _check_freqs(freqs):
+    w = np.asarray(freqs, dtype=float).ravel()
+    if w.size < 4:
+        raise ValueError("freqs needs at least 4 frequencies in rad/s")
+    if not np.all(np.isfinite(w)) or np.any(w <= 0):
+        raise ValueError("freqs must be finite and strictly positive (rad/s)")
+    return w
+
+
+# ----------------------------------------------------------------------------- transforms
+def _simpson_weights(n, h):
+    """Composite Simpson weights for n uniform samples (3/8 rule closes an even count)."""
+    wts = np.zeros(n)
+    m = n if n % 2 == 1 else n - 3
+    wts[:m:2] += 2.0
+    wts[1:m:2] += 4.0
+    wts[0] -= 1.0
+    wts[m - 1] -= 1.0
+    wts *= h / 3.0
+    if m != n:
+        wts[m - 1 :] += 3.0 * h / 8.0 * np.array([1.0, 3.0, 3.0, 1.0])
+    return wts
+
+
+def finite_fourier(t, x, w):
+    """Finite Fourier transform of sampled signals over the record.
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+        Uniform sample times in s (the record starts at ``t[0]``, taken as time zero).
+    x : array_like, shape (N,) or (N, k)
+        Signal samples.
+    w : array_like, shape (F,)
+        Frequencies in rad/s.
+
+    Returns
+    -------
+    X : ndarray, complex, shape (F,) or (F, k)
+        ``int_0^T x(t) exp(-j w t) dt`` by composite Simpson quadrature (error of order
+        ``(w h)^4`` relative, ``h`` the sample interval).
+    """
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(x, dtype=float)
+    w = np.asarray(w, dtype=float)
+    tau = t - t[0]
+    h = tau[-1] / (len(tau) - 1)
+    wts = _simpson_weights(len(tau), h)
+    kernel = np.exp(-1j * np.outer(w, tau))
+    xw = x * (wts if x.ndim == 1 else wts[:, None])
+    return kernel @ xw
+
+
+def default_frequencies(t, u, n=160, rel_level=1e-3):
+    """Default fitting band for a record: where the input carries energy.
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+        Uniform sample times in s.
+    u : array_like, shape (N,) or (N, m)
+        Input samples.
+    n : int
+        Number of log-spaced frequencies returned.
+    rel_level : float
+        The band ends at the highest frequency at which the input transform (largest over
+        the channels) still reaches ``rel_level`` times its peak.
+
+    Returns
+    -------
+    w : ndarray, shape (n,)
+        Log-spaced frequencies in rad/s from ``0.2 * 2 pi / T`` to that frequency, never above
+        ``pi / (20 h)`` (a twentieth of the Nyquist frequency, where the quadrature of
+        :func:`finite_fourier` is still accurate to about 1e-6).
+    """
+    t = np.asarray(t, dtype=float)
+    T = t[-1] - t[0]
+    h = T / (len(t) - 1)
+    w_lo = 0.2 * 2.0 * np.pi / T
+    w_cap = np.pi / (20.0 * h)
+    trial = np.geomspace(w_lo, w_cap, 400)
+    mag = np.abs(finite_fourier(t, np.asarray(u, dtype=float), trial))
+    mag = mag.reshape(len(trial), -1).max(axis=1)
+    above = np.flatnonzero(mag >= rel_level * mag.max())
+    w_hi = trial[above[-1]] if above.size else w_cap
+    w_hi = max(w_hi, 20.0 * w_lo)
+    return np.geomspace(w_lo, min(w_hi, w_cap), n)
+
+
+# ----------------------------------------------------------------------------- least squares
+def _realify(a):
+    """Stack real and imaginary parts of complex rows (F, k) -> (2F, k)."""
+    return np.concatenate([a.real, a.imag], axis=0)
+
+
+def _solve(cols, rhs):
+    """Real least squares for complex columns with column scaling; returns (theta, resid)."""
+    A = _realify(cols)
+    r = _realify(rhs[:, None])[:, 0]
+    scale = np.linalg.norm(A, axis=0)
+    scale[scale == 0] = 1.0
+    theta, *_ = np.linalg.lstsq(A / scale, r, rcond=1e-13)
+    theta = theta / scale
+    return theta, r - A @ theta
+
+
+def _transient_columns(s, T, degree):
+    """Columns [1, s, .., s^d, -e^{-sT}, .., -s^d e^{-sT}] of the finite-record transient."""
+    powers = np.stack([s**k for k in range(degree + 1)], axis=1)
+    return np.concatenate([powers, -np.exp(-s * T)[:, None] * powers], axis=1)
+
+
+def _row_model(bs, s, T, U, Y, weight):
+    """Variable projection for one output row: given b_j, solve a_j and transients."""
+    den = s[:, None] * (s[:, None] + np.asarray(bs)[None, :])  # (F, m)
+    cols_a = U / den
+    common = np.prod(den, axis=1) / s ** (len(bs) - 1)  # s * prod(s + b_j)
+    cols_t = _transient_columns(s, T, len(bs)) / common[:, None]
+    cols = np.concatenate([cols_a, cols_t], axis=1) * weight[:, None]
+    theta, resid = _solve(cols, Y * weight)
+    return theta[: len(bs)], resid, theta
+
+
+def _equation_error_start(s, T, U, Y):
+    """Linear equation-error fit with one b shared by the row; returns (a (m,), b)."""
+    m = U.shape[1]
+    rhs = s**2 * Y
+    weight = 1.0 / np.maximum(np.abs(rhs), 1e-12 * np.abs(rhs).max())
+    cols = np.concatenate([U, -(s * Y)[:, None], _transient_columns(s, T, 1)], axis=1)
+    theta, _ = _solve(cols * weight[:, None], rhs * weight)
+    return theta[:m], theta[m]
+
+
+def _fit_row(t, U, Y, w, b_start=None):
+    """Fit one output row Y = sum_j a_j U_j / (s (s + b_j)) + transient; returns (a, b)."""
+    s = 1j * w
+    T = t[-1] - t[0]
+    m = U.shape[1]
+    a0, b0 = _equation_error_start(s, T, U, Y)
+    b_init = np.full(m, b0) if b_start is None else np.asarray(b_start, dtype=float)
+    # weight from the stage-1 model output, with a floor so weak frequencies do not dominate
+    _, _, theta0 = _row_model(b_init, s, T, U, Y, np.ones_like(w))
+    den = s[:, None] * (s[:, None] + b_init[None, :])
+    common = np.prod(den, axis=1) / s ** (m - 1)
+    y1 = (U / den) @ theta0[:m] + _transient_columns(s, T, m) @ theta0[m:] / common
+    mag = np.abs(y1)
+    weight = 1.0 / np.maximum(mag, 1e-3 * mag.max())
+
+    def resid(bs):
+        return _row_model(bs, s, T, U, Y, weight)[1]
+
+    # b is scaled by the band's geometric-centre frequency so the optimiser sees O(1) steps
+    wc = float(np.sqrt(w[0] * w[-1]))
+    sol = optimize.least_squares(
+        lambda z: resid(z * wc), b_init / wc, method="lm", xtol=1e-14, ftol=1e-14, gtol=1e-14
+    )
+    bs = sol.x * wc
+    a = _row_model(bs, s, T, U, Y, weight)[0]
+    return a, bs
+
+
+# ----------------------------------------------------------------------------- public fits
+def fit_integrator_lag(t, u, y, freqs=None):
+    """Fit ``y = a / (s (s + b)) u`` to one input and one output record.
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+        Uniform, strictly increasing sample times in s.
+    u : array_like, shape (N,)
+        Input samples (e.g. gravity-compensated joint torque in N·m).  Not constant.
+    y : array_like, shape (N,)
+        Output samples (e.g. joint angle in rad).
+    freqs : array_like, optional
+        Fitting frequencies in rad/s (> 0); default :func:`default_frequencies`.
+
+    Returns
+    -------
+    a : float
+        High-frequency gain, output unit per input unit per s².
+    b : float
+        Pole in rad/s (negative values, an unstable lag, are returned as found).
+
+    Raises
+    ------
+    ValueError
+        For bad records (see :func:`check_record`) or bad ``freqs``.
+
+    Notes
+    -----
+    Finite-record transforms with fitted transient terms, equation-error start, then
+    output-error refinement by variable projection (module docstring).  Noise-free data of an
+    ``a/(s(s+b))`` plant are fitted to about 1e-6 relative when the band covers the input's
+    energy; with measurement noise the accuracy of ``b`` degrades when ``b`` lies below the
+    band (see the tests for measured tolerances).
+    """
+    t, u2, y2 = check_record(t, u, y, n_inputs=1, n_outputs=1)
+    w = default_frequencies(t, u2) if freqs is None else _check_freqs(freqs)
+    U = finite_fourier(t, u2, w)
+    Y = finite_fourier(t, y2[:, 0], w)
+    a, b = _fit_row(t, U, Y, w)
+    return float(a[0]), float(b[0])
+
+
+def input_condition_number(t, u, freqs=None):
+    """Condition number of the two-input regression over the fitting band.
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+        Uniform sample times in s.
+    u : array_like, shape (N, 2)
+        The two inputs.
+    freqs : array_like, optional
+        Frequencies in rad/s; default :func:`default_frequencies`.
+
+    Returns
+    -------
+    float
+        2-norm condition number of the matrix whose columns are ``U_1(w)`` and ``U_2(w)``,
+        each scaled to unit norm (stacked real/imaginary parts).  1 means orthogonal inputs;
+        it grows without bound as the inputs approach proportionality (then the two elements
+        of a row cannot be told apart).
+    """
+    t = np.asarray(t, dtype=float)
+    w = default_frequencies(t, u) if freqs is None else _check_freqs(freqs)
+    U = finite_fourier(t, np.asarray(u, dtype=float), w)
+    A = _realify(U)
+    A = A / np.linalg.norm(A, axis=0)
+    return float(np.linalg.cond(A))
+
+
+@dataclass(frozen=True)
+class MimoIntegratorLag:
+    """A 2 × 2 plant with elements ``P_ij = a_ij / (s (s + b_ij))``.
+
+    Attributes
+    ----------
+    a : ndarray, shape (2, 2)
+        Gains ``a_ij`` (output i in rad per input j in N·m, per s²).
+    b : ndarray, shape (2, 2)
+        Poles ``b_ij`` in rad/s.
+    """
+
+    a: np.ndarray
+    b: np.ndarray
+
+    def element(self, i, j):
+        """``P_ij`` (0-based indices) as a ``control.TransferFunction``."""
+        return control.tf([self.a[i, j]], [1.0, self.b[i, j], 0.0])
+
+    def frequency_response(self, w):
+        """Complex ``P(jw)`` of shape (F, 2, 2) at frequencies ``w`` in rad/s."""
+        s = 1j * np.asarray(w, dtype=float)[:, None, None]
+        return self.a[None] / (s * (s + self.b[None]))
+
+    def simulate(self, t, u, y0=(0.0, 0.0)):
+        """Outputs (N, 2) for inputs ``u`` (N, 2), starting at rest at ``y0``."""
+        u = np.asarray(u, dtype=float)
+        out = np.tile(np.asarray(y0, dtype=float), (len(t), 1))
+        for i in range(2):
+            for j in range(2):
+                out[:, i] += simulate_integrator_lag(t, u[:, j], self.a[i, j], self.b[i, j])
+        return out
+
+    def table(self):
+        """DataFrame with columns element, a, b for P11, P12, P21, P22."""
+        return pd.DataFrame(
+            [(name, self.a[i, j], self.b[i, j]) for name, i, j in _ELEMENTS],
+            columns=["element", "a", "b"],
+        )
+
+
+def fit_mimo_integrator_lag(t, u, y, freqs=None, max_condition=30.0):
+    """Fit a 2 × 2 plant, each output explained by both inputs, every element a/(s(s+b)).
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+        Uniform, strictly increasing sample times in s.
+    u : array_like, shape (N, 2)
+        The two inputs (e.g. gravity-compensated torques of joints 1 and 2, N·m).
+    y : array_like, shape (N, 2)
+        The two outputs (e.g. joint angles, rad).
+    freqs : array_like, optional
+        Fitting frequencies in rad/s; default :func:`default_frequencies` of ``u``.
+    max_condition : float
+        Largest accepted :func:`input_condition_number`.  Above it the two inputs are too
+        close to proportional over the band for ``P_i1`` and ``P_i2`` to be separated.
+
+    Returns
+    -------
+    MimoIntegratorLag
+        The fitted ``a`` and ``b`` (2 × 2 each).
+
+    Raises
+    ------
+    ValueError
+        For bad records or ``freqs``, or when the input condition number exceeds
+        ``max_condition`` (the message gives the value).
+
+    Notes
+    -----
+    Each row ``Y_i = a_i1 U_1/(s(s+b_i1)) + a_i2 U_2/(s(s+b_i2)) + transient`` is fitted on
+    its own: a linear start with ``b_i1 = b_i2``, then variable projection over
+    ``(b_i1, b_i2)``.  Well-posedness rests on the two inputs being linearly independent over
+    the band, which the condition-number check enforces.  A single record can only identify
+    the four elements if the response of the two paths of a row differ in the data; with
+    ``b_i1`` close to ``b_i2`` the poles are less well determined than the gains.
+    """
+    t, u2, y2 = check_record(t, u, y, n_inputs=2, n_outputs=2)
+    w = default_frequencies(t, u2) if freqs is None else _check_freqs(freqs)
+    kappa = input_condition_number(t, u2, w)
+    if kappa > max_condition:
+        raise ValueError(
+            f"the two inputs are nearly proportional over the band (condition number "
+            f"{kappa:.3g} > max_condition={max_condition:g}); excite the joints with "
+            "different time profiles"
+        )
+    U = finite_fourier(t, u2, w)
+    Y = finite_fourier(t, y2, w)
+    a = np.empty((2, 2))
+    b = np.empty((2, 2))
+    for i in range(2):
+        a[i], b[i] = _fit_row(t, U, Y[:, i], w)
+    return MimoIntegratorLag(a=a, b=b)
+
+
+# ----------------------------------------------------------------------------- simulation, quality
+def simulate_integrator_lag(t, u, a, b, y0=0.0, yd0=0.0):
+    """Response of ``a / (s (s + b))`` to a sampled input.
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+        Uniform sample times in s.
+    u : array_like, shape (N,)
+        Input samples, linearly interpolated between samples.
+    a, b : float
+        Element parameters (``b`` in rad/s, any sign).
+    y0, yd0 : float
+        Initial output and its rate.
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        Output samples.
+    """
+    t = np.asarray(t, dtype=float)
+    sys = signal.StateSpace([[0.0, 1.0], [0.0, -float(b)]], [[0.0], [float(a)]], [[1.0, 0.0]],
+                            [[0.0]])
+    _, yout, _ = signal.lsim(sys, np.asarray(u, dtype=float), t - t[0], X0=[y0, yd0])
+    return np.asarray(yout, dtype=float).reshape(len(t))
+
+
+def fit_percent(y, yhat):
+    """Fit in percent, ``100 (1 - ||y - yhat|| / ||y - mean(y)||)``.
+
+    Parameters
+    ----------
+    y : array_like, shape (N,)
+        Measured (here: nonlinear) output.
+    yhat : array_like, shape (N,)
+        Model output.
+
+    Returns
+    -------
+    float
+        100 for a perfect fit, 0 for a model no better than the mean, negative for worse.
+
+    Raises
+    ------
+    ValueError
+        If the shapes differ or ``y`` is constant.
+    """
+    y = np.asarray(y, dtype=float)
+    yhat = np.asarray(yhat, dtype=float)
+    if y.shape != yhat.shape:
+        raise ValueError(f"y and yhat must have the same shape, got {y.shape} and {yhat.shape}")
+    spread = np.linalg.norm(y - y.mean())
+    if spread == 0:
+        raise ValueError("y is constant; the fit percent is undefined")
+    return float(100.0 * (1.0 - np.linalg.norm(y - yhat) / spread))
+
+
+def integrator_lag_response(w, a, b):
+    """Complex ``a / (jw (jw + b))`` at frequencies ``w`` in rad/s (broadcasts over a, b)."""
+    s = 1j * np.asarray(w, dtype=float)
+    return a / (s * (s + b))
+
+
+def response_fit_percent(G, G_hat):
+    """Frequency-response fit in percent, ``100 (1 - rms(|G - G_hat| / |G|))``.
+
+    Parameters
+    ----------
+    G, G_hat : array_like, complex, shape (F,)
+        Reference and approximating frequency responses at the same frequencies.
+
+    Returns
+    -------
+    float
+        100 for identical responses; each frequency counts by its relative error.
+    """
+    G = np.asarray(G)
+    rel = np.abs(G - np.asarray(G_hat)) / np.abs(G)
+    return float(100.0 * (1.0 - np.sqrt(np.mean(rel**2))))
+
+
+def fit_frequency_response(w, G):
+    """Fit ``a / (s (s + b))`` to a frequency response by relative least squares.
+
+    Parameters
+    ----------
+    w : array_like, shape (F,)
+        Frequencies in rad/s (> 0).
+    G : array_like, complex, shape (F,)
+        Frequency response at ``w``.
+
+    Returns
+    -------
+    a, b : float
+        Minimisers of ``sum |(a - b s G - s^2 G) / (s^2 G)|^2``, i.e. the relative error of
+        ``1/G`` against ``s (s + b) / a`` (linear in ``a`` and ``b``).
+    """
+    w = _check_freqs(w)
+    G = np.asarray(G, dtype=complex).ravel()
+    if G.shape != w.shape:
+        raise ValueError(f"G must have one value per frequency ({w.size}), got {G.size}")
+    s = 1j * w
+    rhs = s**2 * G
+    weight = 1.0 / np.abs(rhs)
+    cols = np.stack([np.ones_like(s), -s * G], axis=1)
+    theta, _ = _solve(cols * weight[:, None], rhs * weight)
+    return float(theta[0]), float(theta[1])
+
+
+def equivalent_diagonal_response(model, w):
+    """Equivalent diagonal plants ``q_ii = 1 / [P^-1]_ii`` of a 2 × 2 plant.
+
+    Parameters
+    ----------
+    model : MimoIntegratorLag
+        The 2 × 2 plant.
+    w : array_like, shape (F,)
+        Frequencies in rad/s.
+
+    Returns
+    -------
+    q11, q22 : ndarray, complex, shape (F,)
+        ``q11 = P11 - P12 P21 / P22`` and ``q22 = P22 - P12 P21 / P11`` (Sec. 3 of the paper:
+        the plant each loop sees when the other loop's coupling is treated as disturbance).
+    """
+    P = model.frequency_response(w)
+    det = P[:, 0, 0] * P[:, 1, 1] - P[:, 0, 1] * P[:, 1, 0]
+    return det / P[:, 1, 1], det / P[:, 0, 0]
+
+
+def equivalent_diagonal_fit(model, w):
+    """``(a, b)`` of an ``a/(s(s+b))`` approximation of ``q11`` and ``q22`` over a band.
+
+    ``q_ii`` of a 2 × 2 integrator-lag plant is of higher order in general; this fits its
+    frequency response on ``w`` with :func:`fit_frequency_response`.
+
+    Parameters
+    ----------
+    model : MimoIntegratorLag
+        The 2 × 2 plant.
+    w : array_like, shape (F,)
+        Frequencies in rad/s.
+
+    Returns
+    -------
+    dict
+        ``{"q11": (a, b, fit), "q22": (a, b, fit)}`` with ``fit`` the
+        :func:`response_fit_percent` of the approximation against ``q_ii`` on ``w``.
+    """
+    w = _check_freqs(w)
+    out = {}
+    for name, q in zip(("q11", "q22"), equivalent_diagonal_response(model, w), strict=True):
+        a, b = fit_frequency_response(w, q)
+        out[name] = (a, b, response_fit_percent(q, integrator_lag_response(w, a, b)))
+    return out
+
+
+def interval_hull(fits):
+    """Interval hull of per-record fits.
+
+    Parameters
+    ----------
+    fits : pandas.DataFrame
+        Columns ``element, a, b`` (one row per record and element).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``element, a_min, a_max, b_min, b_max, n_fits``, elements in order of first
+        appearance.
+    """
+    missing = {"element", "a", "b"} - set(fits.columns)
+    if missing:
+        raise ValueError(f"fits lacks column(s) {sorted(missing)}")
+    g = fits.groupby("element", sort=False)
+    hull = pd.DataFrame(
+        {
+            "a_min": g["a"].min(),
+            "a_max": g["a"].max(),
+            "b_min": g["b"].min(),
+            "b_max": g["b"].max(),
+            "n_fits": g["a"].size(),
+        }
+    ).reset_index()
+    return hull[["element", "a_min", "a_max", "b_min", "b_max", "n_fits"]]
