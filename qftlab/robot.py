@@ -1,0 +1,230 @@
+"""The two-link planar arm of the paper (Sec. 4.1, eq. 4–8).
+
+Links are uniform rods; ``q1`` is the shoulder angle from the horizontal, ``q2`` the elbow
+angle relative to link 1; gravity acts on both links along -y. The dynamics are
+
+    M(q) q'' + C(q, q') q' + G(q) = tau.
+
+All functions are vectorised over leading array dimensions: ``q``, ``qd``, ``qdd`` and ``tau``
+have a last axis of length 2 (joint 1, joint 2) in rad, rad/s, rad/s² and N·m.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+__all__ = ["TwoLinkArm"]
+
+
+def _joint_array(x, name: str) -> np.ndarray:
+    arr = np.asarray(x, dtype=float)
+    if arr.ndim == 0 or arr.shape[-1] != 2:
+        raise ValueError(
+            f"{name} must have a last axis of length 2 (joint 1, joint 2), got shape {arr.shape}"
+        )
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains non-finite values; pass finite numbers")
+    return arr
+
+
+@dataclass(frozen=True)
+class TwoLinkArm:
+    """Two-link planar arm with uniform-rod links.
+
+    Parameters
+    ----------
+    m1, m2 : float
+        Link masses in kg (> 0).
+    l1, l2 : float
+        Link lengths in m (> 0).
+    g : float
+        Gravitational acceleration in m/s² (>= 0).
+    """
+
+    m1: float = 2.0
+    m2: float = 3.0
+    l1: float = 0.4
+    l2: float = 0.6
+    g: float = 9.8
+
+    def __post_init__(self):
+        for name in ("m1", "m2", "l1", "l2"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a positive finite number, got {v!r}")
+        if not (np.isfinite(self.g) and self.g >= 0):
+            raise ValueError(f"g must be a non-negative finite number, got {self.g!r}")
+
+    # -- model-error studies -------------------------------------------------------------
+    def scaled(self, factor: float, params=("m1", "m2", "l1", "l2")) -> TwoLinkArm:
+        """A copy with the named physical parameters multiplied by ``factor``.
+
+        Parameters
+        ----------
+        factor : float
+            Positive multiplier, e.g. 1.2 for the paper's +20 % model error.
+        params : sequence of str
+            Which of ``m1, m2, l1, l2, g`` to scale; default masses and lengths.
+        """
+        if not (np.isfinite(factor) and factor > 0):
+            raise ValueError(f"factor must be a positive finite number, got {factor!r}")
+        unknown = set(params) - {"m1", "m2", "l1", "l2", "g"}
+        if unknown:
+            raise ValueError(f"params may name only m1, m2, l1, l2, g; unknown: {sorted(unknown)}")
+        return replace(self, **{p: getattr(self, p) * factor for p in params})
+
+    # -- coefficients of eq. 8 ---------------------------------------------------------------
+    def coefficients(self) -> dict[str, float]:
+        """The numeric coefficients of the paper's eq. 8 derived from the parameters.
+
+        Returns
+        -------
+        dict
+            ``M11_const`` and ``M11_cos`` (kg·m²) of M11 = c + k cos q2; ``M12_const`` and
+            ``M12_cos`` of M12; ``M22``; ``G1_cos_q1`` and ``G_cos_q12`` (N·m) of the gravity
+            torques.
+        """
+        m1, m2, l1, l2, g = self.m1, self.m2, self.l1, self.l2, self.g
+        return {
+            "M11_const": (m1 / 3 + m2) * l1**2 + m2 * l2**2 / 3,
+            "M11_cos": m2 * l1 * l2,
+            "M12_const": m2 * l2**2 / 3,
+            "M12_cos": m2 * l1 * l2 / 2,
+            "M22": m2 * l2**2 / 3,
+            "G1_cos_q1": (m1 / 2 + m2) * g * l1,
+            "G_cos_q12": m2 * g * l2 / 2,
+        }
+
+    # -- dynamics ----------------------------------------------------------------------------
+    def mass_matrix(self, q) -> np.ndarray:
+        """Inertia matrix M(q), shape ``(..., 2, 2)``, kg·m²."""
+        q = _joint_array(q, "q")
+        c = self.coefficients()
+        c2 = np.cos(q[..., 1])
+        m11 = c["M11_const"] + c["M11_cos"] * c2
+        m12 = c["M12_const"] + c["M12_cos"] * c2
+        m22 = np.full_like(m11, c["M22"])
+        return np.stack([np.stack([m11, m12], -1), np.stack([m12, m22], -1)], -2)
+
+    def coriolis(self, q, qd) -> np.ndarray:
+        """Coriolis/centrifugal matrix C(q, q'), shape ``(..., 2, 2)``, with C q' the torques.
+
+        The Christoffel-symbol choice, so that dM/dt − 2C is skew-symmetric.
+        """
+        q = _joint_array(q, "q")
+        qd = _joint_array(qd, "qd")
+        h = 0.5 * self.m2 * self.l1 * self.l2 * np.sin(q[..., 1])
+        h = np.broadcast_to(h, np.broadcast_shapes(q.shape, qd.shape)[:-1])
+        w1, w2 = qd[..., 0], qd[..., 1]
+        zero = np.zeros_like(h)
+        return np.stack(
+            [np.stack([-h * w2, -h * (w1 + w2)], -1), np.stack([h * w1, zero], -1)], -2
+        )
+
+    def mass_matrix_rate(self, q, qd) -> np.ndarray:
+        """Time derivative dM/dt along the motion, shape ``(..., 2, 2)``, kg·m²/s."""
+        q = _joint_array(q, "q")
+        qd = _joint_array(qd, "qd")
+        k = -self.m2 * self.l1 * self.l2 * np.sin(q[..., 1]) * qd[..., 1]
+        zero = np.zeros_like(k)
+        return np.stack([np.stack([k, k / 2], -1), np.stack([k / 2, zero], -1)], -2)
+
+    def gravity(self, q) -> np.ndarray:
+        """Gravity torques G(q), shape ``(..., 2)``, N·m."""
+        q = _joint_array(q, "q")
+        c = self.coefficients()
+        c12 = np.cos(q[..., 0] + q[..., 1])
+        return np.stack([c["G1_cos_q1"] * np.cos(q[..., 0]) + c["G_cos_q12"] * c12,
+                         c["G_cos_q12"] * c12], -1)
+
+    def inverse_dynamics(self, q, qd, qdd) -> np.ndarray:
+        """Joint torques tau = M q'' + C q' + G, shape ``(..., 2)``, N·m."""
+        qdd = _joint_array(qdd, "qdd")
+        qd_arr = _joint_array(qd, "qd")
+        m = self.mass_matrix(q)
+        cm = self.coriolis(q, qd_arr)
+        return (
+            np.einsum("...ij,...j->...i", m, qdd)
+            + np.einsum("...ij,...j->...i", cm, qd_arr)
+            + self.gravity(q)
+        )
+
+    def forward_dynamics(self, q, qd, tau) -> np.ndarray:
+        """Joint accelerations q'' = M⁻¹ (tau − C q' − G), shape ``(..., 2)``, rad/s²."""
+        tau = _joint_array(tau, "tau")
+        qd_arr = _joint_array(qd, "qd")
+        m = self.mass_matrix(q)
+        coriolis = np.einsum("...ij,...j->...i", self.coriolis(q, qd_arr), qd_arr)
+        rhs = tau - coriolis - self.gravity(q)
+        det = m[..., 0, 0] * m[..., 1, 1] - m[..., 0, 1] ** 2
+        a0 = (m[..., 1, 1] * rhs[..., 0] - m[..., 0, 1] * rhs[..., 1]) / det
+        a1 = (m[..., 0, 0] * rhs[..., 1] - m[..., 0, 1] * rhs[..., 0]) / det
+        return np.stack([a0, a1], -1)
+
+    # -- energy ------------------------------------------------------------------------------
+    def kinetic_energy(self, q, qd) -> np.ndarray:
+        """Kinetic energy ½ q'ᵀ M q', J."""
+        qd = _joint_array(qd, "qd")
+        return 0.5 * np.einsum("...i,...ij,...j->...", qd, self.mass_matrix(q), qd)
+
+    def potential_energy(self, q) -> np.ndarray:
+        """Gravitational potential energy of both link centres, J (zero at y = 0)."""
+        q = _joint_array(q, "q")
+        y1 = 0.5 * self.l1 * np.sin(q[..., 0])
+        y2 = self.l1 * np.sin(q[..., 0]) + 0.5 * self.l2 * np.sin(q[..., 0] + q[..., 1])
+        return self.g * (self.m1 * y1 + self.m2 * y2)
+
+    # -- kinematics --------------------------------------------------------------------------
+    def forward_kinematics(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """Tip position ``(x, y)`` in m of joint angles ``q``."""
+        q = _joint_array(q, "q")
+        a12 = q[..., 0] + q[..., 1]
+        x = self.l1 * np.cos(q[..., 0]) + self.l2 * np.cos(a12)
+        y = self.l1 * np.sin(q[..., 0]) + self.l2 * np.sin(a12)
+        return x, y
+
+    def inverse_kinematics(self, x, y, elbow: str = "down") -> np.ndarray:
+        """Joint angles that put the tip at ``(x, y)``.
+
+        Parameters
+        ----------
+        x, y : array_like
+            Tip position in m (broadcast together).
+        elbow : {"down", "up"}
+            Branch: ``"down"`` gives q2 >= 0 (elbow below the shoulder–tip line),
+            ``"up"`` gives q2 <= 0.
+
+        Returns
+        -------
+        q : ndarray, shape ``(..., 2)``, rad, with q1 in [-π, π) and q2 in [-π, π].
+
+        Raises
+        ------
+        ValueError
+            If a point lies outside the annulus |l1 − l2| <= r <= l1 + l2.
+        """
+        if elbow not in ("down", "up"):
+            raise ValueError(f"elbow must be 'down' or 'up', got {elbow!r}")
+        x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+            raise ValueError("x and y must be finite")
+        l1, l2 = self.l1, self.l2
+        r2 = x**2 + y**2
+        c2 = (r2 - l1**2 - l2**2) / (2 * l1 * l2)
+        tol = 1e-12
+        bad = np.abs(c2) > 1 + tol
+        if np.any(bad):
+            i = np.flatnonzero(bad.ravel())[0]
+            px, py = x.ravel()[i], y.ravel()[i]
+            raise ValueError(
+                f"point (x={px:.6g} m, y={py:.6g} m) is unreachable: its distance "
+                f"{np.hypot(px, py):.6g} m is outside [{abs(l1 - l2):.6g}, {l1 + l2:.6g}] m"
+            )
+        q2 = np.arccos(np.clip(c2, -1.0, 1.0))
+        if elbow == "up":
+            q2 = -q2
+        q1 = np.arctan2(y, x) - np.arctan2(l2 * np.sin(q2), l1 + l2 * np.cos(q2))
+        q1 = np.mod(q1 + np.pi, 2 * np.pi) - np.pi
+        return np.stack([q1, q2], -1)

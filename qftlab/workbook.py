@@ -1,0 +1,124 @@
+"""Execute the workbook's notebooks in order (the main job).
+
+    python -m qftlab.workbook [--only 03 04] [--timeout S] [--dir notebooks]
+
+Each notebook is executed with nbclient in its own folder (so relative paths work as in
+Jupyter), written to a temporary file beside it and only then moved over the original: a
+failing or interrupted run leaves the committed notebook untouched. The first failure stops
+the run with exit status 1 and the failing cell's error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import nbformat
+from nbclient import NotebookClient
+from nbclient.exceptions import CellExecutionError, CellTimeoutError, DeadKernelError
+
+from .io import REPO_ROOT
+
+__all__ = ["find_notebooks", "execute_notebook", "main"]
+
+
+def find_notebooks(folder: Path, only=None) -> list[Path]:
+    """The numbered notebooks ``NN-*.ipynb`` of ``folder`` in order, filtered by ``only``.
+
+    Parameters
+    ----------
+    folder : pathlib.Path
+    only : sequence of str, optional
+        Number prefixes such as ``["03", "04"]`` (``"3"`` is read as ``"03"``).
+
+    Raises
+    ------
+    ValueError
+        If a prefix in ``only`` matches no notebook.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise ValueError(
+            f"notebook folder {folder} does not exist; pass --dir with the right path"
+        )
+    books = sorted(p for p in folder.glob("[0-9][0-9]-*.ipynb"))
+    if not only:
+        return books
+    wanted = [str(o).zfill(2) for o in only]
+    missing = [w for w in wanted if not any(p.name.startswith(w + "-") for p in books)]
+    if missing:
+        names = ", ".join(p.name for p in books) or "none"
+        raise ValueError(
+            f"--only {' '.join(missing)} matches no notebook in {folder} (have: {names})"
+        )
+    return [p for p in books if p.name[:2] in wanted]
+
+
+def execute_notebook(path: Path, timeout: float = 600.0, kernel_name: str = "python3") -> float:
+    """Execute one notebook in place, atomically; return the elapsed seconds.
+
+    Raises
+    ------
+    nbclient.exceptions.CellExecutionError
+        With the failing cell's traceback; the file on disk is then unchanged.
+    """
+    path = Path(path)
+    nb = nbformat.read(path, as_version=4)
+    client = NotebookClient(
+        nb,
+        timeout=timeout,
+        kernel_name=kernel_name,
+        resources={"metadata": {"path": str(path.parent)}},
+    )
+    start = time.perf_counter()
+    client.execute()
+    elapsed = time.perf_counter() - start
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".ipynb", dir=path.parent)
+    os.close(fd)
+    try:
+        nbformat.write(nb, tmp)
+        os.replace(tmp, path)
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+    return elapsed
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m qftlab.workbook", description=__doc__.split("\n")[0]
+    )
+    parser.add_argument("--only", nargs="+", metavar="NN", help="run only these notebook numbers")
+    parser.add_argument(
+        "--timeout", type=float, default=600.0, help="seconds per cell (default 600)"
+    )
+    parser.add_argument("--dir", type=Path, default=REPO_ROOT / "notebooks", help="notebook folder")
+    args = parser.parse_args(argv)
+    if not args.timeout > 0:
+        parser.error("--timeout must be a positive number of seconds")
+    try:
+        books = find_notebooks(args.dir, args.only)
+    except ValueError as exc:
+        parser.error(str(exc))
+    if not books:
+        print(f"no notebooks NN-*.ipynb in {args.dir}", file=sys.stderr)
+        return 1
+    total = time.perf_counter()
+    for i, book in enumerate(books, 1):
+        print(f"[{i}/{len(books)}] {book.name} ...", flush=True)
+        try:
+            elapsed = execute_notebook(book, timeout=args.timeout)
+        except (CellExecutionError, CellTimeoutError, DeadKernelError) as exc:
+            print(f"FAILED {book.name}; the notebook on disk was left unchanged.\n{exc}",
+                  file=sys.stderr, flush=True)
+            return 1
+        print(f"[{i}/{len(books)}] {book.name} done in {elapsed:.1f} s", flush=True)
+    print(f"workbook: {len(books)} notebook(s) executed in {time.perf_counter() - total:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

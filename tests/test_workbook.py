@@ -1,0 +1,55 @@
+"""The workbook runner: order, failure handling, atomic in-place writes."""
+
+import subprocess
+import sys
+
+import nbformat
+import pytest
+
+from qftlab import workbook
+
+
+def make_notebook(path, *sources):
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [nbformat.v4.new_code_cell(s) for s in sources]
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+    nbformat.write(nb, path)
+    return path
+
+
+def test_find_notebooks_order_and_filter(tmp_path):
+    for name in ("02-b.ipynb", "01-a.ipynb", "10-c.ipynb", "notes.ipynb"):
+        make_notebook(tmp_path / name, "1")
+    assert [p.name for p in workbook.find_notebooks(tmp_path)] == ["01-a.ipynb", "02-b.ipynb", "10-c.ipynb"]
+    assert [p.name for p in workbook.find_notebooks(tmp_path, ["2", "10"])] == ["02-b.ipynb", "10-c.ipynb"]
+    with pytest.raises(ValueError, match="--only 07"):
+        workbook.find_notebooks(tmp_path, ["07"])
+
+
+def test_failing_notebook_exits_nonzero_and_is_left_intact(tmp_path, capsys):
+    ok = make_notebook(tmp_path / "01-ok.ipynb", "x = 6 * 7\nprint(x)")
+    bad = make_notebook(tmp_path / "02-bad.ipynb", "print('before')", "raise RuntimeError('boom in cell')")
+    later = make_notebook(tmp_path / "03-later.ipynb", "print('never')")
+    bad_bytes, later_bytes = bad.read_bytes(), later.read_bytes()
+
+    status = workbook.main(["--dir", str(tmp_path), "--timeout", "60"])
+
+    assert status == 1
+    err = capsys.readouterr().err
+    assert "02-bad.ipynb" in err and "boom in cell" in err
+    assert bad.read_bytes() == bad_bytes  # untouched, not half-written
+    assert later.read_bytes() == later_bytes  # the run stopped at the first failure
+    executed = nbformat.read(ok, as_version=4)
+    assert executed.cells[0].outputs[0]["text"] == "42\n"
+    assert not list(tmp_path.glob(".*.ipynb"))  # no temporary files left behind
+
+
+def test_command_line_entry_point(tmp_path):
+    make_notebook(tmp_path / "01-ok.ipynb", "print('hello')")
+    run = subprocess.run([sys.executable, "-m", "qftlab.workbook", "--dir", str(tmp_path)],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    assert "01-ok.ipynb done in" in run.stdout
+    bad = subprocess.run([sys.executable, "-m", "qftlab.workbook", "--dir", str(tmp_path), "--only", "09"],
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "matches no notebook" in bad.stderr
