@@ -24,6 +24,16 @@ parameters together with ``a`` (the idea of the transient term of frequency-doma
 identification), so neither the end values nor the end velocities of the record need to be
 known or zero.
 
+With ``start="rest"`` the record is known to start at rest (``y'(0) = 0``, the level
+``y(0)`` fitted): the end values are then not free but follow from the model and the input,
+``y(T) - y(0) = a int_0^T h(T - t) u(t) dt`` and ``y'(T) = a int_0^T exp(-b (T - t)) u(t) dt``
+with ``h(t) = (1 - exp(-b t))/b``, so the fitted transform is exactly that of the model's own
+simulated output and the frequency-domain fit becomes a (frequency-weighted) output-error fit
+in time.  This is the right choice for a nonlinear plant identified from rest-to-rest motions:
+free transient terms would let an approximate LTI model match the end of the record with end
+values it cannot reach by itself, and its simulated output would then drift away from the
+data.  ``start="free"`` (the default) suits linear data of unknown initial state.
+
 The fit proceeds in two stages:
 
 1. equation error (linear least squares):
@@ -35,6 +45,9 @@ The fit proceeds in two stages:
    residual ``Y - Y_hat`` at every frequency is divided by ``max(|Y_1(w)|, floor)``, where
    ``Y_1`` is the stage-1 model output, so each frequency of the band counts by its relative
    error (the quantity a QFT template depends on) without weights that follow the noise.
+   ``|b|`` is bounded by the top frequency of the band: a pole above the band cannot be
+   identified from it, and an unbounded ``b`` can degenerate into the integrator
+   ``(a/b)/s`` with ``a, b -> infinity``.
 
 For two inputs each output row ``y_i = P_i1 u_1 + P_i2 u_2`` has its own ``b_i1, b_i2``; the
 transient terms of the row then have a common denominator ``s (s + b_i1)(s + b_i2)`` with a
@@ -273,15 +286,53 @@ def _transient_columns(s, T, degree):
     return np.concatenate([powers, -np.exp(-s * T)[:, None] * powers], axis=1)
 
 
-def _row_model(bs, s, T, U, Y, weight):
-    """Variable projection for one output row: given b_j, solve a_j and transients."""
-    den = s[:, None] * (s[:, None] + np.asarray(bs)[None, :])  # (F, m)
-    cols_a = U / den
-    common = np.prod(den, axis=1) / s ** (len(bs) - 1)  # s * prod(s + b_j)
-    cols_t = _transient_columns(s, T, len(bs)) / common[:, None]
-    cols = np.concatenate([cols_a, cols_t], axis=1) * weight[:, None]
-    theta, resid = _solve(cols, Y * weight)
-    return theta[: len(bs)], resid, theta
+def _impulse_terms(t, u, b):
+    """End state of ``1/(s(s+b))`` driven from rest by each input column.
+
+    Returns ``(alpha, gamma)`` of shape (m,): ``x(T) = a alpha`` and ``x'(T) = a gamma`` for
+    the element ``a/(s(s+b))`` (Simpson quadrature of the convolution at t = T).
+    """
+    tau = t[-1] - t
+    bt = np.multiply.outer(tau, b)  # (N, m)
+    small = np.abs(bt) < 1e-8
+    h = np.where(small, tau[:, None] * (1 - 0.5 * bt), -np.expm1(-bt) / np.where(small, 1, b))
+    g = np.exp(-bt)
+    wts = _simpson_weights(len(t), (t[-1] - t[0]) / (len(t) - 1))
+    uw = u * wts[:, None]
+    return np.sum(h * uw, axis=0), np.sum(g * uw, axis=0)
+
+
+class _Row:
+    """One output row of the fit: transforms, band and (for start='rest') the samples."""
+
+    def __init__(self, t, u, U, Y, w, start):
+        self.t, self.u, self.U, self.Y, self.w = t, u, U, Y, w
+        self.s = 1j * w
+        self.T = t[-1] - t[0]
+        self.m = U.shape[1]
+        self.start = start
+
+    def columns(self, bs):
+        """Model columns for poles bs: the first m multiply a_j, the rest are nuisance."""
+        s, T, m = self.s, self.T, self.m
+        bs = np.asarray(bs, dtype=float)
+        den = s[:, None] * (s[:, None] + bs[None, :])  # (F, m)
+        if self.start == "free":
+            common = np.prod(den, axis=1) / s ** (m - 1)  # s * prod(s + b_j)
+            nuis = _transient_columns(s, T, m) / common[:, None]
+            return np.concatenate([self.U / den, nuis], axis=1)
+        # start at rest: the end state follows from the model; only the initial level is free
+        alpha, gamma = _impulse_terms(self.t, self.u, bs)
+        ends = np.exp(-s * T)[:, None] * (s[:, None] * alpha + gamma + bs * alpha)
+        level = ((1 - np.exp(-s * T)) / s)[:, None]
+        return np.concatenate([(self.U - ends) / den, level], axis=1)
+
+    def solve(self, bs, weight):
+        """Variable projection: best linear parameters for bs; returns (theta, residual)."""
+        return _solve(self.columns(bs) * weight[:, None], self.Y * weight)
+
+    def model(self, bs, theta):
+        return self.columns(bs) @ theta
 
 
 def _equation_error_start(s, T, U, Y):
@@ -294,36 +345,36 @@ def _equation_error_start(s, T, U, Y):
     return theta[:m], theta[m]
 
 
-def _fit_row(t, U, Y, w, b_start=None):
+def _fit_row(row):
     """Fit one output row Y = sum_j a_j U_j / (s (s + b_j)) + transient; returns (a, b)."""
-    s = 1j * w
-    T = t[-1] - t[0]
-    m = U.shape[1]
-    a0, b0 = _equation_error_start(s, T, U, Y)
-    b_init = np.full(m, b0) if b_start is None else np.asarray(b_start, dtype=float)
+    _, b0 = _equation_error_start(row.s, row.T, row.U, row.Y)
+    b_init = np.full(row.m, b0)
     # weight from the stage-1 model output, with a floor so weak frequencies do not dominate
-    _, _, theta0 = _row_model(b_init, s, T, U, Y, np.ones_like(w))
-    den = s[:, None] * (s[:, None] + b_init[None, :])
-    common = np.prod(den, axis=1) / s ** (m - 1)
-    y1 = (U / den) @ theta0[:m] + _transient_columns(s, T, m) @ theta0[m:] / common
-    mag = np.abs(y1)
+    theta0, _ = row.solve(b_init, np.ones_like(row.w))
+    mag = np.abs(row.model(b_init, theta0))
     weight = 1.0 / np.maximum(mag, 1e-3 * mag.max())
-
-    def resid(bs):
-        return _row_model(bs, s, T, U, Y, weight)[1]
-
     # b is scaled by the band's geometric-centre frequency so the optimiser sees O(1) steps
-    wc = float(np.sqrt(w[0] * w[-1]))
+    # |b| is kept below the top of the band: a pole beyond it is not identifiable there and
+    # a/(s(s+b)) would degenerate into the integrator (a/b)/s
+    wc = float(np.sqrt(row.w[0] * row.w[-1]))
+    lim = row.w[-1] / wc
     sol = optimize.least_squares(
-        lambda z: resid(z * wc), b_init / wc, method="lm", xtol=1e-14, ftol=1e-14, gtol=1e-14
+        lambda z: row.solve(z * wc, weight)[1], np.clip(b_init / wc, -0.99 * lim, 0.99 * lim),
+        bounds=(-lim, lim), method="trf", x_scale=1.0, xtol=1e-15, ftol=1e-15, gtol=1e-15,
     )
     bs = sol.x * wc
-    a = _row_model(bs, s, T, U, Y, weight)[0]
-    return a, bs
+    theta, _ = row.solve(bs, weight)
+    return theta[: row.m], bs
 
 
 # ----------------------------------------------------------------------------- public fits
-def fit_integrator_lag(t, u, y, freqs=None):
+def _check_start(start):
+    if start not in ("free", "rest"):
+        raise ValueError(f"start must be 'free' or 'rest', got {start!r}")
+    return start
+
+
+def fit_integrator_lag(t, u, y, freqs=None, start="free"):
     """Fit ``y = a / (s (s + b)) u`` to one input and one output record.
 
     Parameters
@@ -336,6 +387,10 @@ def fit_integrator_lag(t, u, y, freqs=None):
         Output samples (e.g. joint angle in rad).
     freqs : array_like, optional
         Fitting frequencies in rad/s (> 0); default :func:`default_frequencies`.
+    start : {"free", "rest"}
+        ``"free"``: initial and final values and rates are unknown (fitted transient terms).
+        ``"rest"``: the record starts at rest; only the initial level is fitted and the end
+        state follows from the model (output-error fit, see the module docstring).
 
     Returns
     -------
@@ -361,7 +416,7 @@ def fit_integrator_lag(t, u, y, freqs=None):
     w = default_frequencies(t, u2) if freqs is None else _check_freqs(freqs)
     U = finite_fourier(t, u2, w)
     Y = finite_fourier(t, y2[:, 0], w)
-    a, b = _fit_row(t, U, Y, w)
+    a, b = _fit_row(_Row(t, u2, U, Y, w, _check_start(start)))
     return float(a[0]), float(b[0])
 
 
@@ -434,7 +489,7 @@ class MimoIntegratorLag:
         )
 
 
-def fit_mimo_integrator_lag(t, u, y, freqs=None, max_condition=30.0):
+def fit_mimo_integrator_lag(t, u, y, freqs=None, max_condition=30.0, start="free"):
     """Fit a 2 × 2 plant, each output explained by both inputs, every element a/(s(s+b)).
 
     Parameters
@@ -450,6 +505,8 @@ def fit_mimo_integrator_lag(t, u, y, freqs=None, max_condition=30.0):
     max_condition : float
         Largest accepted :func:`input_condition_number`.  Above it the two inputs are too
         close to proportional over the band for ``P_i1`` and ``P_i2`` to be separated.
+    start : {"free", "rest"}
+        As in :func:`fit_integrator_lag`.
 
     Returns
     -------
@@ -472,6 +529,7 @@ def fit_mimo_integrator_lag(t, u, y, freqs=None, max_condition=30.0):
     ``b_i1`` close to ``b_i2`` the poles are less well determined than the gains.
     """
     t, u2, y2 = check_record(t, u, y, n_inputs=2, n_outputs=2)
+    start = _check_start(start)
     w = default_frequencies(t, u2) if freqs is None else _check_freqs(freqs)
     kappa = input_condition_number(t, u2, w)
     if kappa > max_condition:
@@ -485,7 +543,7 @@ def fit_mimo_integrator_lag(t, u, y, freqs=None, max_condition=30.0):
     a = np.empty((2, 2))
     b = np.empty((2, 2))
     for i in range(2):
-        a[i], b[i] = _fit_row(t, U, Y[:, i], w)
+        a[i], b[i] = _fit_row(_Row(t, u2, U, Y[:, i], w, start))
     return MimoIntegratorLag(a=a, b=b)
 
 

@@ -42,10 +42,11 @@ CASES = [(0.62, 0.01), (1.1, 30.0), (2.5, 0.01), (2.2, 30.0), (0.75, 2.2), (-0.3
          (0.24, 2.37)]
 
 
+@pytest.mark.parametrize("start", ["free", "rest"])
 @pytest.mark.parametrize(("a", "b"), CASES)
-def test_fit_integrator_lag_noise_free(a, b):
+def test_fit_integrator_lag_noise_free(a, b, start):
     y = simulate_exact(a, b, excitation)
-    a_hat, b_hat = idf.fit_integrator_lag(t_grid, excitation(t_grid), y)
+    a_hat, b_hat = idf.fit_integrator_lag(t_grid, excitation(t_grid), y, start=start)
     assert a_hat == pytest.approx(a, rel=1e-4)
     assert b_hat == pytest.approx(b, rel=1e-4)
 
@@ -102,10 +103,11 @@ A_TRUE = np.array([[0.9, 0.5], [-0.2, 2.3]])
 B_TRUE = np.array([[1.0, 2.3], [2.0, 15.0]])
 
 
-def test_mimo_fit_recovers_known_plant():
+@pytest.mark.parametrize("start", ["free", "rest"])
+def test_mimo_fit_recovers_known_plant(start):
     u = mimo_inputs(t_grid)
     y = simulate_mimo_exact(A_TRUE, B_TRUE, (0.1, -0.2))
-    model = idf.fit_mimo_integrator_lag(t_grid, u, y)
+    model = idf.fit_mimo_integrator_lag(t_grid, u, y, start=start)
     np.testing.assert_allclose(model.a, A_TRUE, rtol=1e-4)
     np.testing.assert_allclose(model.b, B_TRUE, rtol=1e-4)
     y_hat = model.simulate(t_grid, u, y[0])
@@ -242,5 +244,7 @@ class TestBadInput:
             idf.fit_integrator_lag(t_grid, self.u, y)
         with pytest.raises(ValueError, match="channel"):
             idf.fit_integrator_lag(t_grid, np.stack([self.u, self.u], 1), self.y)
+        with pytest.raises(ValueError, match="start"):
+            idf.fit_integrator_lag(t_grid, self.u, self.y, start="unknown")
         with pytest.raises(ValueError, match="positive"):
             idf.fit_integrator_lag(t_grid, self.u, self.y, freqs=[-1.0, 1.0, 2.0, 3.0])
