@@ -81,6 +81,7 @@ __all__ = [
     "MIN_SAMPLES",
     "MimoIntegratorLag",
     "check_record",
+    "compare_intervals",
     "default_frequencies",
     "equivalent_diagonal_fit",
     "equivalent_diagonal_response",
@@ -89,11 +90,14 @@ __all__ = [
     "fit_integrator_lag",
     "fit_mimo_integrator_lag",
     "fit_percent",
+    "identify_trajectories",
     "input_condition_number",
     "integrator_lag_response",
     "interval_hull",
     "response_fit_percent",
     "simulate_integrator_lag",
+    "torque_record",
+    "validation_table",
 ]
 
 #: Fewest samples accepted in a record.
@@ -732,3 +736,132 @@ def interval_hull(fits):
         }
     ).reset_index()
     return hull[["element", "a_min", "a_max", "b_min", "b_max", "n_fits"]]
+
+
+# ----------------------------------------------------------------------------- arm records
+def torque_record(arm, trajectory, gravity="compensate"):
+    """Input/output record of a joint trajectory: the required torques and the joint angles.
+
+    Parameters
+    ----------
+    arm : qftlab.robot.TwoLinkArm
+        Supplies ``inverse_dynamics`` and ``gravity``.
+    trajectory : qftlab.paths.Trajectory
+        Joint motion (t, q, qd, qdd).
+    gravity : {"compensate", "include"}
+        ``"compensate"``: the input is ``tau - G(q)``, the torque beyond the static gravity
+        torque (what an LTI ``a/(s(s+b))`` element can represent: zero at rest).
+        ``"include"``: the full required torque.
+
+    Returns
+    -------
+    t : ndarray, shape (N,)
+    u : ndarray, shape (N, 2)
+        Input torques in N·m.
+    y : ndarray, shape (N, 2)
+        Joint angles in rad.
+    """
+    if gravity not in ("compensate", "include"):
+        raise ValueError(f"gravity must be 'compensate' or 'include', got {gravity!r}")
+    tau = arm.inverse_dynamics(trajectory.q, trajectory.qd, trajectory.qdd)
+    if gravity == "compensate":
+        tau = tau - arm.gravity(trajectory.q)
+    return trajectory.t, tau, trajectory.q
+
+
+def identify_trajectories(arm, trajectories, gravity="compensate", start="rest",
+                          max_condition=30.0):
+    """2 × 2 fit and equivalent diagonal plants for each trajectory.
+
+    Parameters
+    ----------
+    arm : qftlab.robot.TwoLinkArm
+    trajectories : sequence of qftlab.paths.Trajectory
+    gravity : {"compensate", "include"}
+        See :func:`torque_record`.
+    start : {"free", "rest"}
+        See :func:`fit_integrator_lag`; the trajectories start at rest, so ``"rest"``.
+    max_condition : float
+        See :func:`fit_mimo_integrator_lag`.
+
+    Returns
+    -------
+    fits : pandas.DataFrame
+        Columns ``trajectory, element, a, b, fit_percent``; elements P11, P12, P21, P22, q11,
+        q22.  For ``P_ij`` the fit percent is that of output i, simulated by the 2 × 2 model
+        from the torques of the record, against the trajectory (the nonlinear arm's output).
+        For ``q_ii`` it is :func:`response_fit_percent` of the ``a/(s(s+b))`` approximation
+        against ``1/[P^-1]_ii`` of that record's 2 × 2 model over the fitting band.
+    models : dict
+        Trajectory name -> :class:`MimoIntegratorLag`.
+    """
+    rows = []
+    models = {}
+    for tr in trajectories:
+        t, u, y = torque_record(arm, tr, gravity)
+        w = default_frequencies(t, u)
+        model = fit_mimo_integrator_lag(t, u, y, freqs=w, max_condition=max_condition,
+                                        start=start)
+        models[tr.name] = model
+        y_hat = model.simulate(t, u, y[0])
+        fp = [fit_percent(y[:, i], y_hat[:, i]) for i in range(2)]
+        for name, i, j in _ELEMENTS:
+            rows.append((tr.name, name, model.a[i, j], model.b[i, j], fp[i]))
+        for name, (a, b, fit) in equivalent_diagonal_fit(model, w).items():
+            rows.append((tr.name, name, a, b, fit))
+    fits = pd.DataFrame(rows, columns=["trajectory", "element", "a", "b", "fit_percent"])
+    return fits, models
+
+
+def validation_table(arm, models, trajectory, gravity="compensate"):
+    """Fit percent of every model on a record it was not fitted to.
+
+    Parameters
+    ----------
+    arm : qftlab.robot.TwoLinkArm
+    models : dict
+        Name -> :class:`MimoIntegratorLag` (e.g. from :func:`identify_trajectories`).
+    trajectory : qftlab.paths.Trajectory
+        The validation motion.
+    gravity : {"compensate", "include"}
+        Must match the identification.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``model, fit_q1, fit_q2`` (percent, outputs simulated from the validation
+        torques starting at rest at the trajectory's initial angles).
+    """
+    t, u, y = torque_record(arm, trajectory, gravity)
+    rows = []
+    for name, model in models.items():
+        y_hat = model.simulate(t, u, y[0])
+        rows.append((name, fit_percent(y[:, 0], y_hat[:, 0]), fit_percent(y[:, 1], y_hat[:, 1])))
+    return pd.DataFrame(rows, columns=["model", "fit_q1", "fit_q2"])
+
+
+def compare_intervals(hull, published):
+    """Identified intervals beside published ones.
+
+    Parameters
+    ----------
+    hull : pandas.DataFrame
+        From :func:`interval_hull`.
+    published : dict
+        Element name -> object with ``a=(lo, hi)`` and ``b=(lo, hi)`` (e.g.
+        ``qftlab.paper.load().elements``); elements missing there get NaN.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``element, a_paper_lo, a_paper_hi, a_lo, a_hi, b_paper_lo, b_paper_hi, b_lo,
+        b_hi``.
+    """
+    rows = []
+    for r in hull.itertuples(index=False):
+        pub = published.get(r.element)
+        pa = pub.a if pub is not None else (np.nan, np.nan)
+        pb = pub.b if pub is not None else (np.nan, np.nan)
+        rows.append((r.element, pa[0], pa[1], r.a_min, r.a_max, pb[0], pb[1], r.b_min, r.b_max))
+    return pd.DataFrame(rows, columns=["element", "a_paper_lo", "a_paper_hi", "a_lo", "a_hi",
+                                       "b_paper_lo", "b_paper_hi", "b_lo", "b_hi"])

@@ -34,6 +34,7 @@ __all__ = [
     "ellipse_path",
     "identification_trajectories",
     "joint_motion",
+    "summary_table",
     "validation_trajectory",
 ]
 
@@ -354,3 +355,24 @@ def cartesian_test_trajectories(arm, duration=6.0, dt=DT, elbow="down"):
         cartesian_to_joint(arm, ellipse_path(duration, dt), elbow=elbow),
         cartesian_to_joint(arm, arbitrary_path(duration, dt), elbow=elbow),
     ]
+
+
+def summary_table(trajectories):
+    """One row per trajectory: name, duration (s), joint ranges (rad), peak rates (rad/s).
+
+    Parameters
+    ----------
+    trajectories : sequence of Trajectory
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``trajectory, duration, q1_min, q1_max, q2_min, q2_max, qd1_peak, qd2_peak``.
+    """
+    rows = [
+        (tr.name, tr.duration, tr.q[:, 0].min(), tr.q[:, 0].max(), tr.q[:, 1].min(),
+         tr.q[:, 1].max(), np.abs(tr.qd[:, 0]).max(), np.abs(tr.qd[:, 1]).max())
+        for tr in trajectories
+    ]
+    return pd.DataFrame(rows, columns=["trajectory", "duration", "q1_min", "q1_max", "q2_min",
+                                       "q2_max", "qd1_peak", "qd2_peak"])

@@ -4,5 +4,6 @@ Compute lives elsewhere; every function here takes data, draws it on ``ax`` (a n
 when ``ax`` is None), and returns the figure objects. Nothing here calls ``plt.show()``.
 """
 
+from .identification import *  # noqa: F401,F403
 from .style import *  # noqa: F401,F403
 from .timeplots import *  # noqa: F401,F403

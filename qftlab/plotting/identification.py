@@ -1,0 +1,165 @@
+"""Figures of the linearization step: trajectories, torques, fits, identified intervals."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .style import subplots
+
+__all__ = [
+    "plot_identified_intervals",
+    "plot_output_fit",
+    "plot_tip_paths",
+    "plot_torques",
+    "plot_trajectory_set",
+]
+
+
+def _new(ax, nrows, ncols=1, **kw):
+    if ax is None:
+        return subplots(nrows, ncols, **kw)
+    axes = np.asarray(ax)
+    return axes.ravel()[0].figure, axes
+
+
+def plot_trajectory_set(trajectories, ax=None):
+    """Joint angles of several trajectories against time (one axis per joint).
+
+    Parameters
+    ----------
+    trajectories : sequence of qftlab.paths.Trajectory
+    ax : pair of matplotlib axes, optional
+
+    Returns
+    -------
+    fig, axes
+    """
+    fig, axes = _new(ax, 2, width="double", height=3.6, sharex=True)
+    for tr in trajectories:
+        for j in range(2):
+            axes[j].plot(tr.t, tr.q[:, j], label=tr.name)
+    axes[0].set_ylabel("$q_1$ (rad)")
+    axes[1].set_ylabel("$q_2$ (rad)")
+    axes[1].set_xlabel("time (s)")
+    axes[0].legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7)
+    return fig, axes
+
+
+def plot_tip_paths(paths_xy, reach=None, ax=None):
+    """Tip paths in the workspace.
+
+    Parameters
+    ----------
+    paths_xy : dict
+        Name -> (x, y) arrays in m.
+    reach : float, optional
+        Radius l1 + l2 in m, drawn as a dashed circle arc.
+    ax : matplotlib axes, optional
+
+    Returns
+    -------
+    fig, ax
+    """
+    fig, ax = _new(ax, 1, width="single", height=3.2)
+    for name, (x, y) in paths_xy.items():
+        ax.plot(x, y, label=name)
+    if reach is not None:
+        th = np.linspace(-np.pi / 2, np.pi / 2, 200)
+        ax.plot(reach * np.cos(th), reach * np.sin(th), "k--", lw=0.6, label="reach")
+    ax.plot([0], [0], "ko", ms=3)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.legend(loc="best", fontsize=6)
+    return fig, ax
+
+
+def plot_torques(records, ax=None):
+    """Required torques of several trajectories, full and gravity-compensated.
+
+    Parameters
+    ----------
+    records : dict
+        Name -> (t, tau, u): time (s), full torque (N, 2) and gravity-compensated
+        torque (N, 2) in N·m.
+    ax : 2 × 2 array of matplotlib axes, optional
+        Columns: full torque, gravity-compensated torque; rows: joints.
+
+    Returns
+    -------
+    fig, axes
+    """
+    fig, axes = _new(ax, 2, 2, width="double", height=3.8, sharex=True)
+    for name, (t, tau, u) in records.items():
+        for j in range(2):
+            line = axes[j, 0].plot(t, tau[:, j], label=name)[0]
+            axes[j, 1].plot(t, u[:, j], color=line.get_color())
+    axes[0, 0].set_title(r"required torque $\tau$")
+    axes[0, 1].set_title(r"gravity-compensated $u = \tau - G(q)$")
+    for j in range(2):
+        axes[j, 0].set_ylabel(f"joint {j + 1} (N·m)")
+        axes[1, j].set_xlabel("time (s)")
+    axes[0, 0].legend(loc="best", fontsize=6)
+    return fig, axes
+
+
+def plot_output_fit(cases, ax=None):
+    """Joint angles of the nonlinear arm against the fitted LTI model's simulation.
+
+    Parameters
+    ----------
+    cases : sequence of (title, t, y, y_hat)
+        ``y`` and ``y_hat`` of shape (N, 2) in rad.
+    ax : array of matplotlib axes, shape (2, len(cases)), optional
+
+    Returns
+    -------
+    fig, axes
+    """
+    n = len(cases)
+    fig, axes = _new(ax, 2, n, width="double", height=3.6, squeeze=False)
+    for k, (title, t, y, y_hat) in enumerate(cases):
+        for j in range(2):
+            a = axes[j, k]
+            a.plot(t, y[:, j], "k", label="nonlinear arm")
+            a.plot(t, y_hat[:, j], "--", color="tab:red", label="fitted LTI")
+            if k == 0:
+                a.set_ylabel(f"$q_{j + 1}$ (rad)")
+        axes[0, k].set_title(title)
+        axes[1, k].set_xlabel("time (s)")
+    axes[0, 0].legend(loc="best", fontsize=6)
+    return fig, axes
+
+
+def plot_identified_intervals(identified, paper, ax=None):
+    """Identified parameter intervals beside the paper's, for a and for b.
+
+    Parameters
+    ----------
+    identified : pandas.DataFrame
+        Columns ``element, a_min, a_max, b_min, b_max``.
+    paper : dict
+        Element name -> object with ``a=(lo, hi)`` and ``b=(lo, hi)`` (the paper's table).
+    ax : pair of matplotlib axes, optional
+
+    Returns
+    -------
+    fig, axes
+    """
+    fig, axes = _new(ax, 1, 2, width="double", height=2.6)
+    names = list(identified["element"])
+    y = np.arange(len(names))
+    for k, par in enumerate(("a", "b")):
+        a = axes[k]
+        lo, hi = identified[f"{par}_min"].to_numpy(), identified[f"{par}_max"].to_numpy()
+        a.hlines(y + 0.12, lo, hi, color="tab:blue", lw=3, label="identified")
+        for i, name in enumerate(names):
+            if name in paper:
+                plo, phi = getattr(paper[name], par)
+                a.hlines(i - 0.12, plo, phi, color="k", lw=3,
+                         label="paper" if i == 0 else None)
+        a.set_yticks(y, names)
+        a.invert_yaxis()
+        a.set_xlabel(f"${par}$" + (" (rad/s)" if par == "b" else ""))
+    axes[0].legend(loc="best", fontsize=7)
+    return fig, axes
