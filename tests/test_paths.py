@@ -119,3 +119,33 @@ def test_trajectory_validation_and_frame():
     frame = IDENT[0].frame()
     assert list(frame.columns) == ["t", "q1", "q2", "qd1", "qd2", "qdd1", "qdd2"]
     assert len(frame) == IDENT[0].t.size
+
+
+def test_summary_table_and_torque_record():
+    table = paths.summary_table(IDENT[:2])
+    assert table["trajectory"].tolist() == [IDENT[0].name, IDENT[1].name]
+    assert table.loc[0, "q1_min"] == pytest.approx(IDENT[0].q[:, 0].min())
+    t, u, y = identify.torque_record(ARM, IDENT[0])
+    _, tau, _ = identify.torque_record(ARM, IDENT[0], gravity="include")
+    np.testing.assert_allclose(tau - u, ARM.gravity(IDENT[0].q), atol=1e-12)
+    np.testing.assert_allclose(u[[0, -1]], 0.0, atol=1e-8)  # compensated input vanishes at rest
+    assert y is IDENT[0].q and t is IDENT[0].t
+    with pytest.raises(ValueError, match="gravity"):
+        identify.torque_record(ARM, IDENT[0], gravity="ignore")
+
+
+def test_identify_trajectories_and_validation_tables():
+    fits, models = identify.identify_trajectories(ARM, IDENT[:1])
+    assert list(fits.columns) == ["trajectory", "element", "a", "b", "fit_percent"]
+    assert fits["element"].tolist() == ["P11", "P12", "P21", "P22", "q11", "q22"]
+    # physics: with gravity removed the off-diagonal gain of this motion is negative like
+    # [M^-1]_12, and the diagonal gains positive
+    row = fits.set_index("element")
+    assert row.loc["P12", "a"] < 0 < row.loc["P11", "a"] and row.loc["P22", "a"] > 0
+    assert row.loc["P11", "fit_percent"] > 80
+    val = identify.validation_table(ARM, models, IDENT[0])
+    assert val.loc[0, "fit_q1"] == pytest.approx(row.loc["P11", "fit_percent"])
+    hull = identify.interval_hull(fits)
+    cmp = identify.compare_intervals(hull, {"P11": type("E", (), {"a": (1, 2), "b": (3, 4)})()})
+    assert cmp.loc[0, ["a_paper_lo", "b_paper_hi"]].tolist() == [1, 4]
+    assert np.isnan(cmp.loc[1, "a_paper_lo"])
