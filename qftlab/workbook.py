@@ -72,11 +72,14 @@ def execute_notebook(path: Path, timeout: float = 600.0, kernel_name: str = "pyt
         nb,
         timeout=timeout,
         kernel_name=kernel_name,
+        record_timing=False,  # no wall-clock stamps: re-running gives a clean diff
         resources={"metadata": {"path": str(path.parent)}},
     )
     start = time.perf_counter()
     client.execute()
     elapsed = time.perf_counter() - start
+    for cell in nb.cells:  # drop stamps left by Jupyter or older runs
+        cell.metadata.pop("execution", None)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".ipynb", dir=path.parent)
     os.close(fd)
     try:
