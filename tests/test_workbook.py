@@ -41,6 +41,7 @@ def test_failing_notebook_exits_nonzero_and_is_left_intact(tmp_path, capsys):
     assert later.read_bytes() == later_bytes  # the run stopped at the first failure
     executed = nbformat.read(ok, as_version=4)
     assert executed.cells[0].outputs[0]["text"] == "42\n"
+    assert "execution" not in executed.cells[0].metadata  # no wall-clock stamps
     assert not list(tmp_path.glob(".*.ipynb"))  # no temporary files left behind
 
 
