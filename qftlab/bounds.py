@@ -1,0 +1,660 @@
+"""Exact QFT bounds by the quadratic-inequality method.
+
+At a design frequency write the nominal loop as ``L0 = g·e^{jφ}`` (``g > 0``; the Nichols
+chart's magnitude and phase) and a template point as ``P_k/P_0 = r_k e^{jθ_k}``, so the
+family's loops are ``L_k = g r_k e^{j(φ+θ_k)}``. Every specification of :mod:`qftlab.specs`
+then becomes, per template point (or, for tracking, per pair of points), a quadratic
+inequality ``A g² + B g + C >= 0`` in the controller gain ``g``:
+
+* ``|N_k/(1+L_k)| <= W`` with ``|N_k| = α g + β`` (``α = r_k``, ``β = 0`` for stability;
+  ``β = 1`` for sensitivity; ``β = |P_k|`` for input disturbance; ``α = 1/|P_0|`` for
+  control effort) gives ``A = W² r_k² − α²``, ``B = 2 W² r_k cos ψ_k``, ``C = W² − β²``
+  with ``ψ_k = φ + θ_k``.
+* Tracking, with ``w_k = P_0/P_k`` so that ``|T_k| = g/|L0 + w_k|``: the spread is
+  ``max|L0 + w_m| / min|L0 + w_k| <= λ``, i.e. for every pair
+  ``(λ² − 1) g² + 2 g (λ² a_k − a_m) + (λ² b_k − b_m) >= 0`` with
+  ``a = Re(w e^{−jφ})`` and ``b = |w|²``. The farthest point ``m`` is always a vertex of the
+  convex hull of the ``w_k``, so only hull vertices are paired with all points.
+
+The real roots of each quadratic give the forbidden magnitudes of ``L0`` (an interval
+between the roots, or one or two open-ended intervals); their union over points, pairs and
+specs, at each phase, is the bound: a set of forbidden dB intervals. The union is merged
+vectorised (sort, cumulative maximum) over frequencies × phases × points at once.
+
+**Outline reduction.** Each closed-loop magnitude is ``exp`` of a harmonic function of the
+template's Nichols coordinate, so over a template *region* its extremes lie on the region's
+boundary, except when the shifted template ``L0·P/P_0`` contains the critical point −1
+(there every spec fails). With ``method="outline"`` (the default when the sampling traces
+the parameter box's boundary) only the outline points are used, and the phases and
+magnitudes at which the outline polygon encloses −1 are added to the forbidden set
+explicitly. ``method="points"`` uses every sample: the exact bound of that finite set.
+
+Infeasibility (a spec that forbids every magnitude at every phase of a frequency) is
+reported, with spec and frequency, never as ``NaN``.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+
+import control
+import numpy as np
+import pandas as pd
+
+from .specs import Spec
+from .templates import TemplateSet, wrap_phase
+
+__all__ = [
+    "Bounds",
+    "InfeasibleSpecError",
+    "check_loop",
+    "combine",
+    "compute_bounds",
+    "phase_grid",
+]
+
+
+_N_THREADS = min(os.cpu_count() or 1, 4)
+
+
+class InfeasibleSpecError(ValueError):
+    """A specification that no controller can meet at some design frequency."""
+
+
+def phase_grid(step: float = 1.0) -> np.ndarray:
+    """Nominal-loop phases ``(-360, 0]`` in degrees with the given step (must divide 360)."""
+    step = float(step)
+    if not (np.isfinite(step) and step > 0):
+        raise ValueError(f"phase step must be positive degrees, got {step!r}")
+    n = round(360.0 / step)
+    if not np.isclose(n * step, 360.0):
+        raise ValueError(f"phase step must divide 360 degrees, got {step!r}")
+    return -360.0 + step * np.arange(1, n + 1)
+
+
+# ---------------------------------------------------------------------- core algebra
+def _to_db(g: np.ndarray) -> np.ndarray:
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return 20.0 * np.log10(g)
+
+
+def _quadratic_forbidden(A, B, C):
+    """Forbidden ``g > 0`` of ``A g² + B g + C < 0`` as two intervals of ``g`` (NaN = none).
+
+    Returns ``lo1, hi1, lo2, hi2`` (linear gain, broadcast shape): the first interval is
+    bounded or open below (``lo1 = 0``), the second open above (``hi2 = inf``); the second
+    is ``None`` when ``A > 0`` everywhere (it cannot occur then).
+    """
+    A, B, C = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (A, B, C)))
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        disc = B * B - 4.0 * A * C
+        real = disc > 0
+        sq = np.sqrt(np.where(real, disc, 0.0))
+        q = -0.5 * (B + np.copysign(sq, B))
+        x1 = q / A
+        x2 = C / q
+        rlo = np.fmin(x1, x2)
+        rhi = np.fmax(x1, x2)
+        if np.all(A > 0):
+            ok = real & (rhi > 0)
+            return np.where(ok, np.maximum(rlo, 0.0), np.nan), np.where(ok, rhi, np.nan), None, None
+        lin = -C / B  # root of the linear case A = 0
+    pos, neg, zer = A > 0, A < 0, A == 0
+    nan, inf = np.nan, np.inf
+    # first slot: bounded (A > 0), (0, r_lo) or everything (A < 0), (0, -C/B) (A = 0, B > 0)
+    ok_pos = pos & real & (rhi > 0)
+    ok_neg_all = neg & ~real
+    ok_neg_low = neg & real & (rlo > 0)
+    ok_zer_low = zer & (B > 0) & (lin > 0)
+    ok_zer_all = zer & (B == 0) & (C < 0)
+    lo1 = np.where(ok_pos, np.maximum(rlo, 0.0), nan)
+    lo1 = np.where(ok_neg_all | ok_neg_low | ok_zer_low | ok_zer_all, 0.0, lo1)
+    hi1 = np.where(ok_pos, rhi, nan)
+    hi1 = np.where(ok_neg_all | ok_zer_all, inf, hi1)
+    hi1 = np.where(ok_neg_low, rlo, hi1)
+    hi1 = np.where(ok_zer_low, lin, hi1)
+    # second slot: open above
+    ok_neg_high = neg & real
+    ok_zer_high = zer & (B < 0)
+    lo2 = np.where(ok_neg_high, np.maximum(rhi, 0.0), nan)
+    lo2 = np.where(ok_zer_high, np.maximum(lin, 0.0), lo2)
+    hi2 = np.where(ok_neg_high | ok_zer_high, inf, nan)
+    return lo1, hi1, lo2, hi2
+
+
+def _merge(lo, hi=None) -> tuple[np.ndarray, np.ndarray]:
+    """Union of intervals along the last axis; NaN marks an empty slot.
+
+    ``lo``, ``hi``: arrays ``(..., n)``, or ``lo`` a list of ``(lo, hi)`` pairs with equal
+    leading shape (merged as if concatenated along the last axis).
+
+    Starts and ends are sorted independently: with sorted starts ``S`` and ends ``E`` a
+    block of the union ends at ``E[i]`` exactly when ``E[i] < S[i+1]``. Returns
+    fixed-width arrays (width = the largest number of disjoint intervals, at least one),
+    sorted, NaN-padded.
+    """
+    pieces = [(lo, hi)] if hi is not None else list(lo)
+    lead = pieces[0][0].shape[:-1]
+    rows = int(np.prod(lead))
+    n = sum(p[0].shape[-1] for p in pieces)
+    S = np.empty((rows, n))
+    E = np.empty((rows, n))
+    col = 0
+    for plo, phi_ in pieces:
+        k = plo.shape[-1]
+        plo = plo.reshape(rows, k)
+        phi_ = phi_.reshape(rows, k)
+        valid = plo < phi_  # NaN compares False; zero-length intervals are dropped
+        np.copyto(S[:, col : col + k], np.where(valid, plo, np.nan))
+        np.copyto(E[:, col : col + k], np.where(valid, phi_, np.nan))
+        col += k
+    # NaN (empty slots) sorts to the end; ends may be +inf (open above)
+    S.sort(axis=1)
+    E.sort(axis=1)
+    v = ~np.isnan(S)
+    pad = np.zeros((S.shape[0], 1), bool)
+    v_next = np.concatenate([v[:, 1:], pad], axis=1)
+    with np.errstate(invalid="ignore"):
+        gap = E[:, :-1] < S[:, 1:]
+    gap = np.concatenate([gap, pad], axis=1)
+    end = v & (gap | ~v_next)
+    start = v & np.concatenate([~pad, end[:, :-1]], axis=1)
+    rs, cs = np.nonzero(start)
+    re_, ce = np.nonzero(end)
+    # rank of each start (end) within its row; nonzero() lists rows in order
+    rank = np.arange(rs.size) - np.searchsorted(rs, rs, side="left")
+    width = max(int(rank.max(initial=-1)) + 1, 1)
+    out_lo = np.full((S.shape[0], width), np.nan)
+    out_hi = np.full((S.shape[0], width), np.nan)
+    out_lo[rs, rank] = S[rs, cs]
+    out_hi[re_, rank] = E[re_, ce]
+    return out_lo.reshape(lead + (width,)), out_hi.reshape(lead + (width,))
+
+
+# ---------------------------------------------------------------------- per spec
+def _point_coefficients(spec: Spec, W, rel, absP, absP0, phi):
+    """Quadratic coefficients ``A, B, C`` of a point spec, shape (n_w, n_phi, K)."""
+    r = np.abs(rel)[:, None, :]
+    theta = np.angle(rel)[:, None, :]
+    cpsi = np.cos(phi[None, :, None] + theta)
+    W2 = (W**2)[:, None, None]
+    kind = spec.numerator
+    if kind == "loop":
+        alpha, beta = r, 0.0
+    elif kind == "one":
+        alpha, beta = 0.0, 1.0
+    elif kind == "plant":
+        alpha, beta = 0.0, absP[:, None, :]
+    elif kind == "controller":
+        alpha, beta = (1.0 / absP0)[:, None, None], 0.0
+    else:
+        raise TypeError(f"unsupported spec type {type(spec).__name__}")
+    A = W2 * r * r - alpha * alpha
+    B = 2.0 * W2 * r * cpsi
+    C = W2 - beta * beta
+    return A, B, C
+
+
+def _hull_vertices(w: np.ndarray) -> np.ndarray:
+    """Indices of the convex-hull vertices of complex points (all points if degenerate)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    pts = np.column_stack([w.real, w.imag])
+    if np.unique(pts, axis=0).shape[0] < 3:
+        return np.unique(np.unique(pts, axis=0, return_index=True)[1])
+    try:
+        return np.sort(ConvexHull(pts).vertices)
+    except (QhullError, ValueError):
+        return np.arange(w.size)
+
+
+def _tracking_intervals(lam, rel, phi):
+    """Forbidden intervals of the tracking spec, shape (n_w, n_phi, H*K) ×2 slots."""
+    w = 1.0 / rel  # P0/P_k
+    hulls = [_hull_vertices(row) for row in w]
+    H = max(h.size for h in hulls)
+    hidx = np.array([np.pad(h, (0, H - h.size), mode="edge") for h in hulls])
+    wm = np.take_along_axis(w, hidx, axis=1)  # (n_w, H)
+    c, s = np.cos(phi), np.sin(phi)
+    a_k = w.real[:, None, :] * c[None, :, None] + w.imag[:, None, :] * s[None, :, None]
+    a_m = wm.real[:, None, :] * c[None, :, None] + wm.imag[:, None, :] * s[None, :, None]
+    b_k = np.abs(w) ** 2
+    b_m = np.abs(wm) ** 2
+    lam2 = (lam**2)[:, None, None, None]
+    A = lam2 - 1.0
+    B = 2.0 * (lam2 * a_k[:, :, None, :] - a_m[:, :, :, None])
+    C = lam2 * b_k[:, None, None, :] - b_m[:, None, :, None]
+    n_w, n_phi = B.shape[:2]
+    out = _quadratic_forbidden(A, B, C)
+    return tuple(None if x is None else x.reshape(n_w, n_phi, -1) for x in out)
+
+
+def _critical_inside(th: np.ndarray, R: np.ndarray, phases_deg: np.ndarray):
+    """dB intervals of ``g`` for which the outline polygon of ``L0·P/P0`` encloses -1.
+
+    ``th``, ``R``: relative phase (degrees, continuous) and magnitude (dB) of the outline
+    vertices, ``(n_w, E)``, in polygon order.
+    """
+    th_n = np.roll(th, -1, axis=1)
+    R_n = np.roll(R, -1, axis=1)
+    # -1/L0 = P/P0  <=>  relative phase -180 - phi (mod 360), relative magnitude -g_dB
+    tmin = th.min(axis=1)[:, None]
+    target = -180.0 - phases_deg[None, :]
+    target = tmin + np.mod(target - tmin, 360.0)  # (n_w, n_phi)
+    t = target[:, :, None]
+    a, an = th[:, None, :], th_n[:, None, :]
+    cross = ((a <= t) & (t < an)) | ((an <= t) & (t < a))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        frac = (t - a) / (an - a)
+        rc = R[:, None, :] + frac * (R_n - R)[:, None, :]
+    rc = np.where(cross, rc, np.inf)
+    rc = np.sort(rc, axis=2)
+    m = int(cross.sum(axis=2).max(initial=0))
+    m -= m % 2
+    if m == 0:
+        shape = target.shape + (1,)
+        return np.full(shape, np.nan), np.full(shape, np.nan)
+    rc = rc[:, :, :m]
+    lo_r, hi_r = rc[:, :, 0::2], rc[:, :, 1::2]
+    ok = np.isfinite(lo_r) & np.isfinite(hi_r)
+    return np.where(ok, -hi_r, np.nan), np.where(ok, -lo_r, np.nan)
+
+
+def _forbidden_set(spec, lim, rel, absP, absP0, phi, phases_deg, th=None, R=None):
+    """Merged forbidden dB intervals of one spec at a block of frequencies."""
+    if spec.kind == "tracking":
+        out = _tracking_intervals(lim, rel, phi)
+    else:
+        out = _quadratic_forbidden(*_point_coefficients(spec, lim, rel, absP, absP0, phi))
+    pieces = [(out[0], out[1])]
+    if out[2] is not None:
+        pieces.append((out[2], out[3]))
+    if th is not None:
+        clo, chi = _critical_inside(th, R, phases_deg)
+        pieces.append((10.0 ** (clo / 20.0), 10.0 ** (chi / 20.0)))
+    mlo, mhi = _merge(pieces)
+    return _to_db(mlo), _to_db(mhi)
+
+
+# ---------------------------------------------------------------------- the result
+@dataclass(frozen=True)
+class Bounds:
+    """QFT bounds of one spec (or an intersection of specs) on the nominal loop ``L0``.
+
+    Attributes
+    ----------
+    spec : str
+        Spec name (``"combined"`` for an intersection).
+    omega : numpy.ndarray
+        Design frequencies (rad/s), ``(n_omega,)``.
+    phases : numpy.ndarray
+        Nominal-loop phase grid (degrees, in ``(-360, 0]``), ``(n_phi,)``.
+    lo, hi : numpy.ndarray
+        Forbidden magnitudes of ``L0`` (dB): at frequency ``i`` and phase ``j`` the
+        forbidden set is the union of the open intervals ``(lo[i, j, m], hi[i, j, m])``;
+        ``-inf``/``inf`` are open ends, ``NaN`` pads unused slots. Shape
+        ``(n_omega, n_phi, width)``, intervals sorted and disjoint.
+    active : numpy.ndarray
+        ``(n_omega,)`` bool: does a spec apply at that frequency?
+    infeasible : numpy.ndarray
+        ``(n_omega,)`` bool: no magnitude at any phase meets the spec there.
+    specs : tuple of str
+        Names of the specs merged into this bound.
+    method : str
+        ``"outline"`` or ``"points"``.
+    """
+
+    spec: str
+    omega: np.ndarray
+    phases: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    active: np.ndarray
+    infeasible: np.ndarray
+    specs: tuple[str, ...] = ()
+    method: str = "points"
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def feasible(self) -> bool:
+        return not bool(np.any(self.infeasible))
+
+    @property
+    def infeasible_omega(self) -> np.ndarray:
+        """Design frequencies at which the spec cannot be met."""
+        return self.omega[self.infeasible]
+
+    def index(self, omega: float) -> int:
+        i = int(np.argmin(np.abs(np.log(self.omega / float(omega)))))
+        if not np.isclose(self.omega[i], omega, rtol=1e-9):
+            raise ValueError(f"omega={omega} is not a design frequency of these bounds")
+        return i
+
+    def forbidden(self, i: int, phase_deg, mag_db) -> np.ndarray:
+        """Whether ``(phase_deg, mag_db)`` (grid phases) is forbidden at frequency index i."""
+        ph = wrap_phase(np.asarray(phase_deg, float))
+        j = np.argmin(np.abs(((self.phases[None, :] - ph.ravel()[:, None]) + 180) % 360 - 180), 1)
+        j = j.reshape(ph.shape)
+        mag = np.asarray(mag_db, float)
+        lo, hi = self.lo[i][j], self.hi[i][j]
+        return np.any((mag[..., None] > lo) & (mag[..., None] < hi), axis=-1)
+
+    @property
+    def upper_db(self) -> np.ndarray:
+        """Top finite edge of the forbidden set per (omega, phase), NaN if none (dB)."""
+        h = np.where(np.isfinite(self.hi), self.hi, np.nan)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return np.nanmax(h, axis=-1)
+
+    @property
+    def lower_db(self) -> np.ndarray:
+        """Bottom finite edge of the forbidden set per (omega, phase), NaN if none (dB)."""
+        lo = np.where(np.isfinite(self.lo), self.lo, np.nan)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return np.nanmin(lo, axis=-1)
+
+    def to_dataframe(self, **columns) -> pd.DataFrame:
+        """One row per forbidden interval.
+
+        Columns ``spec, omega, phase_deg, forbidden_lo_db, forbidden_hi_db`` (``-inf``/``inf``
+        for open ends), preceded by any constant ``columns`` given (e.g. ``joint=1``).
+        Inactive frequencies and phases without a forbidden interval have no rows.
+        """
+        n_w, n_phi, width = self.lo.shape
+        ii, jj, mm = np.nonzero(~np.isnan(self.lo))
+        df = pd.DataFrame(
+            {
+                "spec": self.spec,
+                "omega": self.omega[ii],
+                "phase_deg": self.phases[jj],
+                "forbidden_lo_db": self.lo[ii, jj, mm],
+                "forbidden_hi_db": self.hi[ii, jj, mm],
+            }
+        )
+        for pos, (k, v) in enumerate(columns.items()):
+            df.insert(pos, k, v)
+        return df
+
+    @classmethod
+    def from_dataframe(cls, df: pd.DataFrame, omega, phases, spec: str | None = None) -> Bounds:
+        """Rebuild bounds from :meth:`to_dataframe` rows (one spec), on the given grids."""
+        if spec is not None:
+            df = df[df["spec"] == spec]
+        name = spec or (str(df["spec"].iloc[0]) if len(df) else "combined")
+        w = np.asarray(omega, float)
+        ph = np.asarray(phases, float)
+        wi = np.argmin(np.abs(np.log(df["omega"].to_numpy()[:, None] / w[None, :])), axis=1)
+        pj = np.argmin(np.abs(df["phase_deg"].to_numpy()[:, None] - ph[None, :]), axis=1)
+        key = wi * ph.size + pj
+        order = np.argsort(key, kind="stable")
+        key_s = key[order]
+        first = np.r_[True, key_s[1:] != key_s[:-1]]
+        pos = np.arange(key_s.size)
+        rank = pos - np.maximum.accumulate(np.where(first, pos, 0))
+        width = int(rank.max(initial=0)) + 1
+        lo = np.full((w.size, ph.size, width), np.nan)
+        hi = np.full_like(lo, np.nan)
+        lo[wi[order], pj[order], rank] = df["forbidden_lo_db"].to_numpy()[order]
+        hi[wi[order], pj[order], rank] = df["forbidden_hi_db"].to_numpy()[order]
+        active = np.zeros(w.size, bool)
+        active[np.unique(wi)] = True
+        inf = _infeasible(lo, hi)
+        return cls(name, w, ph, lo, hi, active, inf, (name,))
+
+
+def _infeasible(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    full = np.any((lo == -np.inf) & (hi == np.inf), axis=-1)
+    return np.all(full, axis=-1)
+
+
+def _handle_infeasible(b: Bounds, on_infeasible: str) -> None:
+    if b.feasible:
+        return
+    msg = (
+        f"spec {b.spec!r} cannot be met by any controller at "
+        f"omega = {', '.join(f'{w:g}' for w in b.infeasible_omega)} rad/s "
+        "(every magnitude is forbidden at every phase)"
+    )
+    if on_infeasible == "raise":
+        raise InfeasibleSpecError(msg)
+    if on_infeasible == "warn":
+        warnings.warn(msg, stacklevel=3)
+
+
+def _check_on_infeasible(on_infeasible: str) -> None:
+    if on_infeasible not in ("raise", "warn", "flag"):
+        raise ValueError("on_infeasible must be 'raise', 'warn' or 'flag'")
+
+
+def compute_bounds(
+    templates: TemplateSet,
+    spec: Spec,
+    phases=None,
+    method: str = "auto",
+    on_infeasible: str = "raise",
+) -> Bounds:
+    """Exact bounds of one spec on the nominal loop.
+
+    Parameters
+    ----------
+    templates : TemplateSet
+        Templates at the design frequencies (with the nominal plant).
+    spec : Spec
+        A spec of :mod:`qftlab.specs`.
+    phases : array_like, optional
+        Nominal-loop phase grid in degrees; default :func:`phase_grid` (1°).
+    method : {"auto", "outline", "points"}
+        ``"outline"`` uses the template outline (needs ``templates.boundary``) plus the
+        explicit critical-point region; ``"points"`` every sample; ``"auto"`` the outline
+        when there is one.
+    on_infeasible : {"raise", "warn", "flag"}
+        What to do when the spec cannot be met at some frequency:
+        raise :class:`InfeasibleSpecError`, warn, or only flag it in ``Bounds.infeasible``.
+
+    Returns
+    -------
+    Bounds
+    """
+    if not isinstance(templates, TemplateSet):
+        raise TypeError("templates must be a qftlab.templates.TemplateSet")
+    if not isinstance(spec, Spec):
+        raise TypeError("spec must be a qftlab.specs.Spec instance")
+    _check_on_infeasible(on_infeasible)
+    ph = phase_grid() if phases is None else np.asarray(phases, float).ravel()
+    if ph.size == 0 or not np.all(np.isfinite(ph)):
+        raise ValueError("phases must be a non-empty array of finite degrees")
+    if method not in ("auto", "outline", "points"):
+        raise ValueError("method must be 'auto', 'outline' or 'points'")
+    if method == "outline" and templates.boundary is None:
+        raise ValueError("method='outline' needs templates whose sampling has a boundary")
+    use_outline = templates.boundary is not None and method in ("auto", "outline")
+
+    omega = templates.omega
+    active = spec.active(omega)
+    lim = spec.limit(omega)
+    phi = np.radians(ph)
+    n_w, n_phi = omega.size, ph.size
+
+    idx = templates.boundary if use_outline else np.arange(templates.n_samples)
+    wa = np.nonzero(active)[0]
+    lo = np.full((n_w, n_phi, 1), np.nan)
+    hi = np.full((n_w, n_phi, 1), np.nan)
+    if wa.size:
+        rel = templates.relative[wa][:, idx]
+        absP = np.abs(templates.response[wa][:, idx])
+        absP0 = np.abs(templates.nominal[wa])
+        if use_outline:
+            th = templates.relative_phase_deg[wa][:, templates.boundary]
+            R = templates.relative_mag_db[wa][:, templates.boundary]
+        else:
+            th = R = None
+        # frequencies are independent: split them over threads (numpy releases the GIL)
+        # (one frequency per task keeps the work arrays small and cache-friendly)
+        n_jobs = max(1, min(_N_THREADS, wa.size))
+        chunks = np.array_split(np.arange(wa.size), wa.size)
+
+        def job(c):
+            return _forbidden_set(
+                spec, lim[wa][c], rel[c], absP[c], absP0[c], phi, ph,
+                None if th is None else th[c], None if R is None else R[c],
+            )
+
+        if n_jobs == 1:
+            parts = [job(chunks[0])]
+        else:
+            with ThreadPoolExecutor(n_jobs) as pool:
+                parts = list(pool.map(job, chunks))
+        width = max(p[0].shape[2] for p in parts)
+        lo = np.full((n_w, n_phi, width), np.nan)
+        hi = np.full_like(lo, np.nan)
+        for c, (plo, phi_) in zip(chunks, parts, strict=True):
+            lo[wa[c], :, : plo.shape[2]] = plo
+            hi[wa[c], :, : plo.shape[2]] = phi_
+    b = Bounds(
+        spec.name,
+        omega.copy(),
+        ph.copy(),
+        lo,
+        hi,
+        active,
+        _infeasible(lo, hi),
+        (spec.name,),
+        "outline" if use_outline else "points",
+        {"spec": spec.describe(), "n_points": int(idx.size)},
+    )
+    _handle_infeasible(b, on_infeasible)
+    return b
+
+
+def combine(*bounds: Bounds, name: str = "combined", on_infeasible: str = "raise") -> Bounds:
+    """Intersection of bounds (QFT's "intersection": the union of forbidden sets).
+
+    All bounds must share the design frequencies and the phase grid.
+    """
+    if len(bounds) == 1 and isinstance(bounds[0], Sequence):
+        bounds = tuple(bounds[0])
+    if not bounds:
+        raise ValueError("combine needs at least one Bounds")
+    _check_on_infeasible(on_infeasible)
+    ref = bounds[0]
+    for b in bounds[1:]:
+        if b.omega.shape != ref.omega.shape or not np.allclose(b.omega, ref.omega, rtol=1e-12):
+            raise ValueError("combine: bounds have different design frequencies")
+        if b.phases.shape != ref.phases.shape or not np.allclose(b.phases, ref.phases):
+            raise ValueError("combine: bounds have different phase grids")
+    lo, hi = _merge(
+        np.concatenate([b.lo for b in bounds], axis=2),
+        np.concatenate([b.hi for b in bounds], axis=2),
+    )
+    specs = tuple(s for b in bounds for s in b.specs)
+    out = Bounds(
+        name,
+        ref.omega.copy(),
+        ref.phases.copy(),
+        lo,
+        hi,
+        np.any([b.active for b in bounds], axis=0),
+        _infeasible(lo, hi),
+        specs,
+        ref.method,
+        {"combined": list(specs)},
+    )
+    _handle_infeasible(out, on_infeasible)
+    return out
+
+
+# ---------------------------------------------------------------------- loop checks
+def _signed_distance(lo, hi, mag):
+    """Signed dB distance of ``mag`` to a forbidden set (positive outside)."""
+    m = mag[..., None]
+    valid = ~np.isnan(lo)
+    inside = valid & (m > lo) & (m < hi)
+    with np.errstate(invalid="ignore"):
+        depth = np.where(inside, np.minimum(m - lo, hi - m), np.inf)
+        dist = np.where(valid & ~inside, np.minimum(np.abs(m - lo), np.abs(m - hi)), np.inf)
+    neg = -depth.min(axis=-1)
+    pos = dist.min(axis=-1)
+    return np.where(inside.any(axis=-1), neg, pos)
+
+
+def _loop_response(L0, omega) -> np.ndarray:
+    if isinstance(L0, control.LTI):
+        return np.asarray(L0(1j * omega), dtype=complex).ravel()
+    if callable(L0):
+        return np.asarray(L0(1j * omega), dtype=complex).ravel()
+    arr = np.asarray(L0, dtype=complex).ravel()
+    if arr.shape != omega.shape:
+        raise ValueError(f"L0 must have one value per design frequency ({omega.size})")
+    return arr
+
+
+def check_loop(bounds: Bounds, L0, templates: TemplateSet | None = None) -> pd.DataFrame:
+    """Margins of a nominal loop against bounds, per design frequency.
+
+    Parameters
+    ----------
+    bounds : Bounds
+    L0 : control.TransferFunction, callable or array_like
+        The nominal loop ``G·P0``: a transfer function, ``f(s)``, or its complex values at
+        ``bounds.omega``.
+    templates : TemplateSet, optional
+        If given, also check that no family member's loop sits exactly on −1.
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``omega, phase_deg, mag_db, margin_db, met``: the signed dB distance from ``L0`` to
+        the nearest edge of the forbidden set at its phase, interpolated linearly between
+        the two neighbouring grid phases (nearest grid phase where a neighbour has no
+        bound); positive means the bound is met, ``inf`` that nothing is forbidden.
+    """
+    w = bounds.omega
+    L = _loop_response(L0, w)
+    if not np.all(np.isfinite(L)) or np.any(L == 0):
+        raise ValueError("L0 must be finite and non-zero at every design frequency")
+    if templates is not None:
+        fam = L[:, None] * templates.relative
+        if np.any(np.abs(1.0 + fam) < 1e-12):
+            i = int(np.nonzero(np.any(np.abs(1 + fam) < 1e-12, axis=1))[0][0])
+            raise ValueError(
+                f"a family member's loop passes through the critical point -1 at "
+                f"omega={w[i]:g} rad/s: the closed loop is unbounded there"
+            )
+    ph = wrap_phase(np.degrees(np.angle(L)))
+    mag = 20.0 * np.log10(np.abs(L))
+    grid = bounds.phases
+    order = np.argsort(grid)
+    g_s = grid[order]
+    ext = np.concatenate([g_s, g_s[:1] + 360.0])
+    pos = np.searchsorted(ext, ph, side="right") - 1
+    pos = np.clip(pos, 0, g_s.size - 1)
+    ph_c = np.where(ph < g_s[0], ph + 360.0, ph)
+    pos = np.where(ph < g_s[0], g_s.size - 1, pos)
+    j0 = order[pos]
+    j1 = order[(pos + 1) % g_s.size]
+    step = ext[pos + 1] - ext[pos]
+    t = np.clip((ph_c - ext[pos]) / step, 0.0, 1.0)
+    rows = np.arange(w.size)
+    d0 = _signed_distance(bounds.lo[rows, j0], bounds.hi[rows, j0], mag)
+    d1 = _signed_distance(bounds.lo[rows, j1], bounds.hi[rows, j1], mag)
+    finite = np.isfinite(d0) & np.isfinite(d1)
+    with np.errstate(invalid="ignore"):
+        interp = (1 - t) * d0 + t * d1
+    nearest = np.where(t < 0.5, d0, d1)
+    margin = np.where(finite, interp, nearest)
+    margin = np.where(bounds.active, margin, np.inf)
+    return pd.DataFrame(
+        {
+            "omega": w,
+            "phase_deg": ph,
+            "mag_db": mag,
+            "margin_db": margin,
+            "met": margin >= -1e-9,
+        }
+    )

@@ -1,0 +1,499 @@
+"""QFT specifications: closed-loop functions and their frequency-dependent limits.
+
+Every specification bounds a closed-loop magnitude for every member of the plant family:
+
+============================  =======================  ==================================
+class                         closed-loop function     inequality
+============================  =======================  ==================================
+:class:`RobustStability`      ``L/(1+L)``              ``|L/(1+L)| <= W(w)``
+:class:`Sensitivity`          ``1/(1+L)``              output disturbance / sensitivity
+:class:`InputDisturbance`     ``P/(1+L)``              ``|P/(1+L)| <= W(w)``
+:class:`ControlEffort`        ``G/(1+L)``              ``|G/(1+L)| <= W(w)``
+:class:`Tracking`             ``T = L/(1+L)``          ``max|T| / min|T| <= |Tu|/|Tl|``
+============================  =======================  ==================================
+
+with ``L = G P`` and ``G`` the controller. A limit ``W(w)`` is a :class:`Limit`: a constant,
+a table over the design frequencies (``NaN`` = no specification there), or the magnitude of
+a transfer function. :func:`tracking_models` turns the time-domain tracking specification
+(overshoot, settling time) into the models ``Tu`` and ``Tl``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import control
+import numpy as np
+import scipy.optimize
+
+from .plant import check_frequencies
+
+__all__ = [
+    "ControlEffort",
+    "InputDisturbance",
+    "Limit",
+    "OutputDisturbance",
+    "RobustStability",
+    "Sensitivity",
+    "Spec",
+    "Tracking",
+    "tracking_model_parameters",
+    "tracking_models",
+]
+
+
+# ---------------------------------------------------------------------- limits
+@dataclass(frozen=True)
+class Limit:
+    """A positive bound ``W(w)`` on a closed-loop magnitude (absolute value, not dB).
+
+    Use :meth:`constant`, :meth:`table`, :meth:`transfer_function` or :meth:`function`.
+    Evaluating returns ``NaN`` where the specification does not apply (blank table entries).
+    """
+
+    kind: str
+    value: float | None = None
+    omega: np.ndarray | None = None
+    values: np.ndarray | None = None
+    tf: control.TransferFunction | None = None
+    func: Callable | None = None
+
+    @classmethod
+    def constant(cls, value: float) -> Limit:
+        v = float(value)
+        if not np.isfinite(v) or v <= 0:
+            raise ValueError(f"limit must be a positive finite number, got {value!r}")
+        return cls("constant", value=v)
+
+    @classmethod
+    def table(cls, omega, values) -> Limit:
+        """Limit tabulated at frequencies (rad/s); ``NaN`` entries mean "no spec there".
+
+        Between table frequencies the limit is interpolated linearly in log–log
+        coordinates; outside the table's range it is undefined (``ValueError``).
+        """
+        w = check_frequencies(omega, name="limit table omega", increasing=True)
+        v = np.asarray(values, dtype=float).ravel()
+        if v.shape != w.shape:
+            raise ValueError(f"limit table has {w.size} frequencies but {v.size} values")
+        if np.any(np.isinf(v)):
+            raise ValueError("limit table values must be finite or NaN (blank)")
+        if np.any(v[np.isfinite(v)] <= 0):
+            raise ValueError("limit table values must be > 0 (NaN marks a blank entry)")
+        if np.all(np.isnan(v)):
+            raise ValueError("limit table is blank at every frequency")
+        return cls("table", omega=w, values=v)
+
+    @classmethod
+    def transfer_function(cls, tf: control.TransferFunction) -> Limit:
+        """Limit ``|W(jw)|`` of a SISO transfer function (checked > 0 when evaluated)."""
+        if not isinstance(tf, control.TransferFunction) or tf.ninputs != 1 or tf.noutputs != 1:
+            raise TypeError("transfer_function limit needs a SISO control.TransferFunction")
+        return cls("tf", tf=tf)
+
+    @classmethod
+    def function(cls, func: Callable) -> Limit:
+        """Limit given by ``func(omega) -> positive array`` (rad/s in, absolute out)."""
+        if not callable(func):
+            raise TypeError("function limit needs a callable func(omega)")
+        return cls("function", func=func)
+
+    @classmethod
+    def coerce(cls, limit) -> Limit:
+        """Accept a Limit, a number, a TransferFunction or a callable."""
+        if isinstance(limit, Limit):
+            return limit
+        if isinstance(limit, control.TransferFunction):
+            return cls.transfer_function(limit)
+        if callable(limit):
+            return cls.function(limit)
+        if np.ndim(limit) == 0:
+            return cls.constant(limit)
+        raise TypeError(
+            "limit must be a number, Limit, control.TransferFunction or callable; "
+            "use Limit.table(omega, values) for tabulated limits"
+        )
+
+    def __call__(self, omega) -> np.ndarray:
+        w = check_frequencies(omega)
+        if self.kind == "constant":
+            out = np.full(w.shape, self.value)
+        elif self.kind == "table":
+            lw, tw = np.log(w), np.log(self.omega)
+            tol = 1e-9
+            if np.any(lw < tw[0] - tol) or np.any(lw > tw[-1] + tol):
+                raise ValueError(
+                    f"limit table covers {self.omega[0]:g}..{self.omega[-1]:g} rad/s; "
+                    "it cannot be evaluated outside that range"
+                )
+            match = np.abs(lw[:, None] - tw[None, :]) <= tol
+            if tw.size == 1:
+                out = np.full(w.shape, self.values[0])
+            else:
+                # log-log interpolation between neighbours (NaN next to a blank entry)
+                j = np.clip(np.searchsorted(tw, lw), 1, tw.size - 1)
+                t = (lw - tw[j - 1]) / (tw[j] - tw[j - 1])
+                lv = np.log(self.values)
+                out = np.exp(lv[j - 1] + t * (lv[j] - lv[j - 1]))
+            hit = match.any(axis=1)
+            out = np.where(hit, self.values[np.argmax(match, axis=1)], out)
+        elif self.kind == "tf":
+            out = np.abs(np.asarray(self.tf(1j * w), dtype=complex)).ravel()
+        else:
+            out = np.asarray(self.func(w), dtype=float)
+            out = np.broadcast_to(out, w.shape).astype(float)
+        if np.any(np.isinf(out)):
+            raise ValueError("limit is infinite at some frequency")
+        finite = out[np.isfinite(out)]
+        if np.any(finite <= 0):
+            bad = w[np.isfinite(out) & (out <= 0)][0]
+            raise ValueError(f"limit must be > 0; it is {out[w == bad][0]:g} at {bad:g} rad/s")
+        return out
+
+    def describe(self):
+        """JSON-friendly description."""
+        if self.kind == "constant":
+            return self.value
+        if self.kind == "table":
+            return {
+                "omega": self.omega.tolist(),
+                "values": [None if np.isnan(v) else float(v) for v in self.values],
+            }
+        if self.kind == "tf":
+            num, den = control.tfdata(self.tf)
+            return {"num": np.ravel(num[0][0]).tolist(), "den": np.ravel(den[0][0]).tolist()}
+        return "function"
+
+
+# ---------------------------------------------------------------------- specs
+def _check_critical(L: np.ndarray) -> None:
+    if np.any(np.abs(1.0 + L) == 0.0):
+        raise ValueError(
+            "a loop sits exactly at the critical point -1 (1 + L = 0): the closed loop is "
+            "unbounded there; move the controller or drop that plant sample"
+        )
+
+
+@dataclass(frozen=True)
+class Spec:
+    """Base class of a closed-loop magnitude specification.
+
+    Attributes
+    ----------
+    limit : Limit
+        ``W(w)``; ``NaN`` where the spec does not apply.
+    omega : numpy.ndarray or None
+        If given, the spec applies only at these frequencies (rad/s).
+    name : str
+        Label used in tables (e.g. ``"stability"``, ``"disturbance"``).
+    """
+
+    limit: Limit
+    omega: np.ndarray | None = None
+    name: str = ""
+
+    kind = "spec"
+    #: which numerator the closed-loop function has: "loop" (L), "one", "plant" (P),
+    #: "controller" (G), used by :mod:`qftlab.bounds`
+    numerator = ""
+
+    def __post_init__(self):
+        object.__setattr__(self, "limit", Limit.coerce(self.limit))
+        if self.omega is not None:
+            object.__setattr__(self, "omega", check_frequencies(self.omega, name="spec omega"))
+        if not self.name:
+            object.__setattr__(self, "name", self.kind)
+
+    def active(self, omega) -> np.ndarray:
+        """Boolean mask: does the spec apply at each frequency?"""
+        w = check_frequencies(omega)
+        mask = np.isfinite(self.limit(w))
+        if self.omega is not None:
+            mask &= np.isclose(w[:, None], self.omega[None, :], rtol=1e-9, atol=0).any(axis=1)
+        return mask
+
+    def closed_loop(self, L, P=None, G=None) -> np.ndarray:
+        """The closed-loop function (complex) for loops ``L`` (and ``P``, ``G`` if needed)."""
+        raise TypeError(f"{type(self).__name__} is abstract; use a concrete spec class")
+
+    def evaluate(self, L, P=None, G=None) -> np.ndarray:
+        """``|closed-loop function|`` (absolute)."""
+        return np.abs(self.closed_loop(L, P, G))
+
+    def holds(self, omega, L, P=None, G=None) -> np.ndarray:
+        """Whether the spec holds at each frequency for every family member.
+
+        ``L`` (and ``P``) are ``(n_omega, n_members)`` complex arrays; ``G`` is
+        ``(n_omega,)``. Frequencies where the spec does not apply count as met.
+        """
+        w = check_frequencies(omega)
+        lim = self.limit(w)
+        val = self.evaluate(np.atleast_2d(L), None if P is None else np.atleast_2d(P), G)
+        worst = val.max(axis=1)
+        return ~self.active(w) | (worst <= lim * (1 + 1e-12))
+
+    def describe(self) -> dict:
+        out = {"kind": self.kind, "name": self.name, "limit": self.limit.describe()}
+        if self.omega is not None:
+            out["omega"] = self.omega.tolist()
+        return out
+
+
+@dataclass(frozen=True)
+class RobustStability(Spec):
+    """Robust stability margin ``|L/(1+L)| <= W`` (e.g. ``W = 1.2``)."""
+
+    kind = "stability"
+    numerator = "loop"
+
+    def closed_loop(self, L, P=None, G=None):
+        L = np.asarray(L, dtype=complex)
+        _check_critical(L)
+        return L / (1.0 + L)
+
+
+@dataclass(frozen=True)
+class Sensitivity(Spec):
+    """Sensitivity / output disturbance rejection ``|1/(1+L)| <= W(w)``."""
+
+    kind = "sensitivity"
+    numerator = "one"
+
+    def closed_loop(self, L, P=None, G=None):
+        L = np.asarray(L, dtype=complex)
+        _check_critical(L)
+        return 1.0 / (1.0 + L)
+
+
+#: Output-disturbance rejection is the sensitivity function.
+OutputDisturbance = Sensitivity
+
+
+@dataclass(frozen=True)
+class InputDisturbance(Spec):
+    """Input (plant-input) disturbance rejection ``|P/(1+L)| <= W(w)``."""
+
+    kind = "input_disturbance"
+    numerator = "plant"
+
+    def closed_loop(self, L, P=None, G=None):
+        if P is None:
+            raise ValueError("InputDisturbance.closed_loop needs the plant responses P")
+        L = np.asarray(L, dtype=complex)
+        _check_critical(L)
+        return np.asarray(P, dtype=complex) / (1.0 + L)
+
+
+@dataclass(frozen=True)
+class ControlEffort(Spec):
+    """Control effort ``|G/(1+L)| <= W(w)``."""
+
+    kind = "control_effort"
+    numerator = "controller"
+
+    def closed_loop(self, L, P=None, G=None):
+        if G is None:
+            raise ValueError("ControlEffort.closed_loop needs the controller response G")
+        L = np.asarray(L, dtype=complex)
+        _check_critical(L)
+        G = np.asarray(G, dtype=complex)
+        if G.ndim == 1 and L.ndim == 2:
+            G = G[:, None]
+        return G / (1.0 + L)
+
+
+@dataclass(frozen=True)
+class Tracking(Spec):
+    """Robust tracking: the family's spread ``max|T|/min|T| <= |Tu(jw)|/|Tl(jw)|``.
+
+    Build it with :meth:`from_models` (upper and lower tracking models) or give the
+    allowed spread ``lambda(w) >= 1`` directly as ``limit`` (absolute ratio, not dB).
+    """
+
+    upper: control.TransferFunction | None = None
+    lower: control.TransferFunction | None = None
+
+    kind = "tracking"
+    numerator = "tracking"
+
+    @classmethod
+    def from_models(cls, upper, lower, omega=None, name="tracking") -> Tracking:
+        for label, tf in (("upper", upper), ("lower", lower)):
+            if not isinstance(tf, control.TransferFunction) or tf.ninputs != 1:
+                raise TypeError(f"{label} tracking model must be a SISO control.TransferFunction")
+
+        def ratio(w):
+            u = np.abs(np.asarray(upper(1j * w), dtype=complex)).ravel()
+            lo = np.abs(np.asarray(lower(1j * w), dtype=complex)).ravel()
+            if np.any(lo == 0):
+                raise ValueError("lower tracking model is zero at a design frequency")
+            return u / lo
+
+        return cls(Limit.function(ratio), omega=omega, name=name, upper=upper, lower=lower)
+
+    def closed_loop(self, L, P=None, G=None):
+        L = np.asarray(L, dtype=complex)
+        _check_critical(L)
+        return L / (1.0 + L)
+
+    def evaluate(self, L, P=None, G=None) -> np.ndarray:
+        """Spread ``max|T|/min|T|`` over the last (family) axis."""
+        t = np.abs(self.closed_loop(np.atleast_2d(L)))
+        return t.max(axis=-1) / t.min(axis=-1)
+
+    def holds(self, omega, L, P=None, G=None) -> np.ndarray:
+        w = check_frequencies(omega)
+        return ~self.active(w) | (self.evaluate(L) <= self.limit(w) * (1 + 1e-12))
+
+    def describe(self) -> dict:
+        out = super().describe()
+        for label, tf in (("upper", self.upper), ("lower", self.lower)):
+            if tf is not None:
+                num, den = control.tfdata(tf)
+                out[label] = {
+                    "num": np.ravel(num[0][0]).tolist(),
+                    "den": np.ravel(den[0][0]).tolist(),
+                }
+        return out
+
+
+# ---------------------------------------------------------------------- tracking models
+def _tu_step(t, zeta: float, c: float):
+    """Step of ``(s/c + 1)/(s² + 2ζs + 1)`` (ζ < 1), analytic."""
+    wd = np.sqrt(1.0 - zeta**2)
+    return 1.0 - np.exp(-zeta * t) * (
+        np.cos(wd * t) + (zeta - 1.0 / c) / wd * np.sin(wd * t)
+    )
+
+
+def _tl_step(t, d: float):
+    """Step of ``1/((s+1)² (s/d + 1))`` (d != 1), analytic by partial fractions."""
+    A = -d * (d - 2.0) / (d - 1.0) ** 2
+    B = -d / (d - 1.0)
+    return 1.0 - np.exp(-d * t) / (d - 1.0) ** 2 + (A + B * t) * np.exp(-t)
+
+
+def _tu_overshoot(zeta: float, c: float) -> float:
+    # the first peak comes within one damped period
+    t = np.linspace(0.0, 2.0 * np.pi / np.sqrt(1.0 - zeta**2), 20001)
+    return max(float(_tu_step(t, zeta, c).max() - 1.0), 0.0)
+
+
+def _tu_settling(zeta: float, c: float, band: float) -> float:
+    t_end = 10.0 * np.log(100.0 / band) / zeta
+    t = np.linspace(0.0, t_end, 200001)
+    outside = np.nonzero(np.abs(_tu_step(t, zeta, c) - 1.0) > band)[0]
+    k = int(outside[-1])
+    return float(
+        scipy.optimize.brentq(
+            lambda x: abs(_tu_step(x, zeta, c) - 1.0) - band, t[k], t[k + 1], xtol=1e-12
+        )
+    )
+
+
+def tracking_model_parameters(
+    overshoot: float = 0.05,
+    settling_time: float = 0.08,
+    zero_factor: float = 5.0,
+    pole_factor: float = 5.0,
+    band: float = 0.02,
+) -> dict:
+    """Parameters of the tracking models of :func:`tracking_models`.
+
+    Returns
+    -------
+    dict
+        ``zeta``, ``omega_n`` (rad/s) and ``zero`` (rad/s) of ``Tu``; ``pole`` (double,
+        rad/s) and ``extra_pole`` (rad/s) of ``Tl``; the classical second-order values
+        ``zeta_2nd`` and ``omega_n_2nd`` for reference; the achieved overshoot and
+        settling times.
+    """
+    mp = float(overshoot)
+    ts = float(settling_time)
+    if not 0 < mp < 1:
+        raise ValueError(f"overshoot must be a fraction in (0, 1), got {overshoot!r}")
+    if not (np.isfinite(ts) and ts > 0):
+        raise ValueError(f"settling_time must be positive seconds, got {settling_time!r}")
+    if not zero_factor > 0:
+        raise ValueError("zero_factor must be positive")
+    if not pole_factor > 1:
+        raise ValueError("pole_factor must be > 1 (the extra pole is faster than the double pole)")
+    if not 0 < band < 1:
+        raise ValueError("band must be a fraction in (0, 1), e.g. 0.02 for the 2 % criterion")
+    zeta2 = -np.log(mp) / np.sqrt(np.pi**2 + np.log(mp) ** 2)
+    wn2 = 4.0 / (zeta2 * ts)
+    c = float(zero_factor)
+
+    # Tu normalised to omega_n = 1: (s/c + 1)/(s^2 + 2 zeta s + 1). The zero raises the
+    # overshoot, so zeta is re-solved to keep exactly the specified overshoot.
+    zeta = scipy.optimize.brentq(lambda z: _tu_overshoot(z, c) - mp, 0.05, 0.999, xtol=1e-12)
+    ts_norm = _tu_settling(zeta, c, band)
+    wn = ts_norm / ts  # time scaling: settling time scales as 1/omega_n
+
+    # Tl normalised to p = 1: 1/((s+1)^2 (s/d + 1)), monotone step; enters the band at ts.
+    d = float(pole_factor)
+    tau = scipy.optimize.brentq(lambda x: _tl_step(x, d) - (1.0 - band), 1e-6, 100.0, xtol=1e-12)
+    p = tau / ts
+    return {
+        "overshoot": mp,
+        "settling_time": ts,
+        "band": band,
+        "zeta_2nd": float(zeta2),
+        "omega_n_2nd": float(wn2),
+        "zeta": float(zeta),
+        "omega_n": float(wn),
+        "zero": float(c * wn),
+        "pole": float(p),
+        "extra_pole": float(d * p),
+    }
+
+
+def tracking_models(
+    overshoot: float = 0.05,
+    settling_time: float = 0.08,
+    zero_factor: float = 5.0,
+    pole_factor: float = 5.0,
+    band: float = 0.02,
+) -> tuple[control.TransferFunction, control.TransferFunction]:
+    """Upper and lower tracking models from a time-domain specification.
+
+    The choice (all steps computed, not approximated):
+
+    * **Tu** (upper model, the fastest acceptable response) is a second-order model with an
+      extra real zero, ``Tu = wn² (s/z + 1)/(s² + 2 ζ wn s + wn²)``, ``z = zero_factor·wn``.
+      The zero lifts ``|Tu|`` at high frequency (it rolls off at −20 dB/decade instead of
+      −40), which widens the allowed spread there. Because a zero adds overshoot, ``ζ`` is
+      solved so that the step overshoot is exactly ``overshoot``; ``wn`` is then set so the
+      step settles (``band``, default 2 %) exactly at ``settling_time``. For reference, the
+      classical pure second-order values are ``ζ = −ln Mp/√(π² + ln² Mp)`` and
+      ``wn = 4/(ζ ts)`` (0.690 and 72.5 rad/s for 5 %, 0.08 s).
+    * **Tl** (lower model, the slowest acceptable response) is over-damped: a double real
+      pole ``p`` and an extra pole at ``pole_factor·p``,
+      ``Tl = 1/((s/p + 1)² (s/(pole_factor p) + 1))``. Its step never overshoots; ``p`` is
+      solved so that it enters the band exactly at ``settling_time``. The extra pole makes
+      ``|Tl|`` fall at −60 dB/decade, so ``|Tu|/|Tl|`` grows with frequency, as the
+      template spread does.
+
+    Both models have unit DC gain, so the allowed spread tends to 1 (0 dB) at low frequency.
+
+    Parameters
+    ----------
+    overshoot : float
+        Maximum step overshoot as a fraction (0.05 = 5 %).
+    settling_time : float
+        Settling time in s.
+    zero_factor, pole_factor : float
+        Position of Tu's zero (in units of ``wn``) and of Tl's extra pole (in units of ``p``).
+    band : float
+        Settling band as a fraction of the final value.
+
+    Returns
+    -------
+    (Tu, Tl) : tuple of control.TransferFunction
+    """
+    par = tracking_model_parameters(overshoot, settling_time, zero_factor, pole_factor, band)
+    wn, zeta, z, p, q = (par[k] for k in ("omega_n", "zeta", "zero", "pole", "extra_pole"))
+    tu = control.tf([wn**2 / z, wn**2], [1.0, 2.0 * zeta * wn, wn**2])
+    tl = control.tf([1.0], np.polymul(np.polymul([1.0 / p, 1.0], [1.0 / p, 1.0]), [1.0 / q, 1.0]))
+    return tu, tl

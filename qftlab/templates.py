@@ -1,0 +1,295 @@
+"""Plant templates in Nichols coordinates.
+
+The template of a plant family at a frequency ``w`` is the set of its responses ``P(jw)``.
+On the Nichols chart a point is (phase in degrees, magnitude in dB). Phases are placed in
+``(-360, 0]`` and unwrapped consistently along each template: every point's phase is the
+nominal's phase plus ``angle(P/P0)`` in ``(-180, 180]``, and the whole template (nominal
+included) is then shifted by a multiple of 360° so that its largest phase lies in
+``(-360, 0]``. A template therefore never splits across the ±180° cut; a template wider than
+360° cannot be drawn on one sheet and is not supported.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+import pandas as pd
+
+from .plant import ParameterSamples, ParametricPlant, check_frequencies
+
+__all__ = ["Template", "TemplateSet", "templates", "wrap_phase"]
+
+
+def wrap_phase(phase_deg) -> np.ndarray:
+    """Bring phases (degrees) into ``(-360, 0]``."""
+    p = np.asarray(phase_deg, dtype=float)
+    return p - 360.0 * np.ceil(p / 360.0)
+
+
+@dataclass(frozen=True)
+class Template:
+    """One template: the family's responses at a single frequency.
+
+    Attributes
+    ----------
+    omega : float
+        Frequency in rad/s.
+    phase_deg, mag_db : numpy.ndarray
+        Nichols coordinates of every sample.
+    nominal_phase_deg, nominal_mag_db : float
+        Nichols coordinates of the nominal plant.
+    outline_phase_deg, outline_mag_db : numpy.ndarray
+        Closed outline (first point repeated at the end) for plotting.
+    """
+
+    omega: float
+    phase_deg: np.ndarray
+    mag_db: np.ndarray
+    nominal_phase_deg: float
+    nominal_mag_db: float
+    outline_phase_deg: np.ndarray
+    outline_mag_db: np.ndarray
+
+
+@dataclass(frozen=True)
+class TemplateSet:
+    """Templates of a plant family at several design frequencies.
+
+    Attributes
+    ----------
+    omega : numpy.ndarray
+        Design frequencies (rad/s), strictly increasing, shape ``(n_omega,)``.
+    response : numpy.ndarray
+        Complex responses ``P_k(j w_i)``, shape ``(n_omega, n_samples)``.
+    nominal : numpy.ndarray
+        Complex nominal responses ``P_0(j w_i)``, shape ``(n_omega,)``.
+    boundary : numpy.ndarray or None
+        Indices of the samples that trace the template's outline as a closed polygon (the
+        image of the parameter box's boundary), or ``None`` when the sampling has none.
+    params : dict of str -> numpy.ndarray
+        Parameter values of each sample.
+    nominal_params : dict of str -> float
+        The nominal member.
+    name : str
+        Plant label.
+    """
+
+    omega: np.ndarray
+    response: np.ndarray
+    nominal: np.ndarray
+    boundary: np.ndarray | None = None
+    params: dict = field(default_factory=dict)
+    nominal_params: dict = field(default_factory=dict)
+    name: str = "P"
+    sampling: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        w = check_frequencies(self.omega, increasing=True)
+        resp = np.asarray(self.response, dtype=complex)
+        nom = np.asarray(self.nominal, dtype=complex)
+        if resp.ndim != 2 or resp.shape[0] != w.size:
+            raise ValueError(
+                "response must have shape (n_omega, n_samples) matching omega; "
+                f"got {resp.shape} for {w.size} frequencies"
+            )
+        if resp.shape[1] == 0:
+            raise ValueError("empty template: give at least one plant sample")
+        if nom.shape != w.shape:
+            raise ValueError(f"nominal must have shape ({w.size},), got {nom.shape}")
+        for label, arr in (("response", resp), ("nominal", nom)):
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"template {label} contains non-finite values")
+            if np.any(arr == 0):
+                raise ValueError(
+                    f"template {label} contains a zero response (-inf dB), which has no place "
+                    "on the Nichols chart; move the design frequency"
+                )
+        if self.boundary is not None:
+            b = np.asarray(self.boundary, dtype=int)
+            if b.ndim != 1 or b.size < 3 or b.min() < 0 or b.max() >= resp.shape[1]:
+                raise ValueError("boundary must index at least 3 samples of the template")
+            object.__setattr__(self, "boundary", b)
+        object.__setattr__(self, "omega", w)
+        object.__setattr__(self, "response", resp)
+        object.__setattr__(self, "nominal", nom)
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_response(cls, omega, response, nominal, boundary=None, name="P") -> TemplateSet:
+        """Templates from precomputed complex responses (e.g. measured data)."""
+        return cls(np.asarray(omega, float), response, nominal, boundary, name=name)
+
+    # ------------------------------------------------------------------ coordinates
+    def __len__(self) -> int:
+        return int(self.omega.size)
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.response.shape[1])
+
+    @cached_property
+    def relative(self) -> np.ndarray:
+        """``P_k / P_0`` at each frequency, complex ``(n_omega, n_samples)``."""
+        return self.response / self.nominal[:, None]
+
+    @cached_property
+    def _nichols(self) -> tuple[np.ndarray, np.ndarray]:
+        nom = wrap_phase(np.degrees(np.angle(self.nominal)))
+        pts = nom[:, None] + np.degrees(np.angle(self.relative))
+        shift = -360.0 * np.ceil(pts.max(axis=1) / 360.0)
+        return nom + shift, pts + shift[:, None]
+
+    @cached_property
+    def phase_deg(self) -> np.ndarray:
+        """Phase of every sample (degrees), consistent along each template."""
+        return self._nichols[1]
+
+    @cached_property
+    def mag_db(self) -> np.ndarray:
+        """Magnitude of every sample (dB)."""
+        return 20.0 * np.log10(np.abs(self.response))
+
+    @property
+    def nominal_phase_deg(self) -> np.ndarray:
+        return self._nichols[0]
+
+    @property
+    def nominal_mag_db(self) -> np.ndarray:
+        return 20.0 * np.log10(np.abs(self.nominal))
+
+    @cached_property
+    def relative_phase_deg(self) -> np.ndarray:
+        """``angle(P_k/P_0)`` in degrees, continuous along each template."""
+        nom, pts = self._nichols
+        return pts - nom[:, None]
+
+    @cached_property
+    def relative_mag_db(self) -> np.ndarray:
+        return self.mag_db - self.nominal_mag_db[:, None]
+
+    def outline_indices(self, i: int = 0) -> np.ndarray:
+        """Sample indices of the closed outline of template ``i`` (first not repeated).
+
+        The sampling's boundary when it has one; otherwise the convex hull of the template
+        in Nichols coordinates (an over-estimate of a non-convex template, for plotting).
+        """
+        if self.boundary is not None:
+            return self.boundary
+        pts = np.column_stack([self.phase_deg[i], self.mag_db[i]])
+        return _hull_indices(pts)
+
+    def __getitem__(self, i: int) -> Template:
+        i = int(i)
+        if not -len(self) <= i < len(self):
+            raise IndexError(f"template index {i} out of range for {len(self)} frequencies")
+        i %= len(self)
+        ph, mag = self.phase_deg[i], self.mag_db[i]
+        ring = np.append(self.outline_indices(i), self.outline_indices(i)[:1])
+        return Template(
+            float(self.omega[i]),
+            ph,
+            mag,
+            float(self.nominal_phase_deg[i]),
+            float(self.nominal_mag_db[i]),
+            ph[ring],
+            mag[ring],
+        )
+
+    def index(self, omega: float) -> int:
+        """Index of the design frequency closest (relatively) to ``omega``."""
+        i = int(np.argmin(np.abs(np.log(self.omega / float(omega)))))
+        if not np.isclose(self.omega[i], omega, rtol=1e-9):
+            raise ValueError(f"omega={omega} is not a design frequency of these templates")
+        return i
+
+    def to_dataframe(self) -> pd.DataFrame:
+        """Long table: one row per (omega, sample) with parameters and Nichols coordinates."""
+        n_w, n = self.response.shape
+        df = pd.DataFrame(
+            {
+                "omega": np.repeat(self.omega, n),
+                "sample": np.tile(np.arange(n), n_w),
+                "phase_deg": self.phase_deg.ravel(),
+                "mag_db": self.mag_db.ravel(),
+            }
+        )
+        for k, v in self.params.items():
+            df[k] = np.tile(np.asarray(v, float), n_w)
+        return df
+
+    def summary(self) -> pd.DataFrame:
+        """Per frequency: nominal point and the template's phase and magnitude extent."""
+        ph, mag = self.phase_deg, self.mag_db
+        return pd.DataFrame(
+            {
+                "omega": self.omega,
+                "nominal_phase_deg": self.nominal_phase_deg,
+                "nominal_mag_db": self.nominal_mag_db,
+                "phase_min_deg": ph.min(axis=1),
+                "phase_max_deg": ph.max(axis=1),
+                "mag_min_db": mag.min(axis=1),
+                "mag_max_db": mag.max(axis=1),
+                "width_deg": ph.max(axis=1) - ph.min(axis=1),
+                "height_db": mag.max(axis=1) - mag.min(axis=1),
+            }
+        )
+
+
+def _hull_indices(points: np.ndarray) -> np.ndarray:
+    """Convex-hull vertex indices (counter-clockwise) of 2-D points; all points if degenerate."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    uniq = np.unique(points, axis=0)
+    if uniq.shape[0] < 3:
+        return np.arange(points.shape[0])
+    try:
+        return ConvexHull(points).vertices
+    except (QhullError, ValueError):
+        order = np.lexsort((points[:, 1], points[:, 0]))
+        return order
+
+
+def templates(
+    plant: ParametricPlant,
+    omega,
+    samples: ParameterSamples | None = None,
+) -> TemplateSet:
+    """Templates of a plant family at the design frequencies.
+
+    Parameters
+    ----------
+    plant : ParametricPlant
+        The uncertain family with its nominal member.
+    omega : array_like
+        Design frequencies in rad/s, positive and strictly increasing.
+    samples : ParameterSamples, optional
+        Parameter samples; default ``plant.grid(11)``.
+
+    Returns
+    -------
+    TemplateSet
+
+    Raises
+    ------
+    ValueError
+        Bad frequencies, an empty sampling, a non-finite or zero response.
+    """
+    w = check_frequencies(omega, increasing=True)
+    if samples is None:
+        samples = plant.grid(11)
+    if len(samples) == 0:
+        raise ValueError("empty template: the parameter sampling has no points")
+    resp = plant.freqresp(w, samples)
+    nom = plant.nominal_response(w)
+    return TemplateSet(
+        w,
+        resp,
+        nom,
+        samples.boundary,
+        params={k: np.asarray(v, float) for k, v in samples.values.items()},
+        nominal_params=dict(plant.nominal),
+        name=plant.name,
+        sampling=samples.describe(),
+    )
