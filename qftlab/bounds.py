@@ -53,6 +53,7 @@ __all__ = [
     "InfeasibleSpecError",
     "check_loop",
     "combine",
+    "compute_all",
     "compute_bounds",
     "phase_grid",
 ]
@@ -124,6 +125,42 @@ def _quadratic_forbidden(A, B, C):
     lo2 = np.where(ok_zer_high, np.maximum(lin, 0.0), lo2)
     hi2 = np.where(ok_neg_high | ok_zer_high, inf, nan)
     return lo1, hi1, lo2, hi2
+
+
+def _chain_reduce(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact pre-merge of intervals that overlap their neighbour along the last axis.
+
+    A run of consecutive intervals in which each overlaps the next has a connected union,
+    ``[min lo, max hi]``; template points in outline order give long such runs, so this
+    shrinks the later sort a lot. Returns fixed-width arrays (NaN-padded, unsorted).
+    """
+    lead = lo.shape[:-1]
+    n = lo.shape[-1]
+    rows = int(np.prod(lead))
+    lo = lo.reshape(rows, n)
+    hi = hi.reshape(rows, n)
+    valid = lo < hi
+    with np.errstate(invalid="ignore"):
+        joined = (
+            valid[:, 1:]
+            & valid[:, :-1]
+            & (lo[:, 1:] <= hi[:, :-1])
+            & (lo[:, :-1] <= hi[:, 1:])
+        )
+    brk = np.ones((rows, n), bool)
+    brk[:, 1:] = ~joined
+    starts = np.flatnonzero(brk)
+    clo = np.minimum.reduceat(np.where(valid, lo, np.inf).ravel(), starts)
+    chi = np.maximum.reduceat(np.where(valid, hi, -np.inf).ravel(), starts)
+    keep = clo < chi
+    r = starts[keep] // n
+    rank = np.arange(r.size) - np.searchsorted(r, r, side="left")
+    width = max(int(rank.max(initial=-1)) + 1, 1)
+    out_lo = np.full((rows, width), np.nan)
+    out_hi = np.full((rows, width), np.nan)
+    out_lo[r, rank] = clo[keep]
+    out_hi[r, rank] = chi[keep]
+    return out_lo.reshape(lead + (width,)), out_hi.reshape(lead + (width,))
 
 
 def _merge(lo, hi=None) -> tuple[np.ndarray, np.ndarray]:
@@ -212,22 +249,48 @@ def _hull_vertices(w: np.ndarray) -> np.ndarray:
         return np.arange(w.size)
 
 
-def _tracking_intervals(lam, rel, phi):
-    """Forbidden intervals of the tracking spec, shape (n_w, n_phi, H*K) ×2 slots."""
+def _tracking_intervals(lam, rel, phi, hulls=None):
+    """Forbidden intervals of the tracking spec, ``(n_w, n_phi, H_eff*K)`` per slot.
+
+    For the nominal-loop ray ``-L0 = -g e^{jφ}`` the farthest template point (in the
+    ``w = P0/P`` plane) is a convex-hull vertex on the upper envelope of the lines
+    ``g -> 2 g Re(w_m e^{-jφ}) + |w_m|²``; only those vertices are paired with all points.
+    """
     w = 1.0 / rel  # P0/P_k
-    hulls = [_hull_vertices(row) for row in w]
+    if hulls is None:
+        hulls = [_hull_vertices(row) for row in w]
     H = max(h.size for h in hulls)
     hidx = np.array([np.pad(h, (0, H - h.size), mode="edge") for h in hulls])
+    dup = np.zeros(hidx.shape, bool)
+    dup[:, 1:] = hidx[:, 1:] == hidx[:, :-1]
     wm = np.take_along_axis(w, hidx, axis=1)  # (n_w, H)
     c, s = np.cos(phi), np.sin(phi)
     a_k = w.real[:, None, :] * c[None, :, None] + w.imag[:, None, :] * s[None, :, None]
     a_m = wm.real[:, None, :] * c[None, :, None] + wm.imag[:, None, :] * s[None, :, None]
     b_k = np.abs(w) ** 2
     b_m = np.abs(wm) ** 2
+    # upper-envelope membership of each hull vertex over g > 0, per (omega, phase)
+    slope = 2.0 * (a_m[:, :, :, None] - a_m[:, :, None, :])  # (n_w, n_phi, m, j)
+    rhs = (b_m[:, None, :] - b_m[:, :, None])[:, None, :, :]  # b_j - b_m
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = rhs / slope
+    g_lo = np.max(np.where(slope > 0, ratio, 0.0), axis=-1)
+    g_lo = np.maximum(g_lo, 0.0)
+    g_hi = np.min(np.where(slope < 0, ratio, np.inf), axis=-1)
+    never = np.any((slope == 0) & (rhs > 0), axis=-1)
+    member = (g_lo <= g_hi) & (g_hi > 0) & ~never & ~dup[:, None, :]
+    n_eff = max(int(member.sum(axis=-1).max(initial=1)), 1)
+    # member indices first (stable), padded with the first member
+    order = np.argsort(~member, axis=-1, kind="stable")[..., :n_eff]
+    count = member.sum(axis=-1, keepdims=True)
+    slot = np.arange(n_eff)[None, None, :]
+    order = np.where(slot < count, order, order[..., :1])
+    a_sel = np.take_along_axis(a_m, order, axis=-1)  # (n_w, n_phi, n_eff)
+    b_sel = np.take_along_axis(np.broadcast_to(b_m[:, None, :], a_m.shape), order, axis=-1)
     lam2 = (lam**2)[:, None, None, None]
     A = lam2 - 1.0
-    B = 2.0 * (lam2 * a_k[:, :, None, :] - a_m[:, :, :, None])
-    C = lam2 * b_k[:, None, None, :] - b_m[:, None, :, None]
+    B = 2.0 * (lam2 * a_k[:, :, None, :] - a_sel[..., None])
+    C = lam2 * b_k[:, None, None, :] - b_sel[..., None]
     n_w, n_phi = B.shape[:2]
     out = _quadratic_forbidden(A, B, C)
     return tuple(None if x is None else x.reshape(n_w, n_phi, -1) for x in out)
@@ -264,8 +327,24 @@ def _critical_inside(th: np.ndarray, R: np.ndarray, phases_deg: np.ndarray):
     return np.where(ok, -hi_r, np.nan), np.where(ok, -lo_r, np.nan)
 
 
-def _forbidden_set(spec, lim, rel, absP, absP0, phi, phases_deg, th=None, R=None):
-    """Merged forbidden dB intervals of one spec at a block of frequencies."""
+def _critical_cached(templates: TemplateSet, phases_deg: np.ndarray):
+    """Critical-point intervals (linear gain) of a template set on a phase grid, cached."""
+    key = ("critical", phases_deg.tobytes())
+    cache = templates.cache
+    if key not in cache:
+        b = templates.boundary
+        clo, chi = _critical_inside(
+            templates.relative_phase_deg[:, b], templates.relative_mag_db[:, b], phases_deg
+        )
+        cache[key] = (10.0 ** (clo / 20.0), 10.0 ** (chi / 20.0))
+    return cache[key]
+
+
+def _forbidden_set(spec, lim, rel, absP, absP0, phi, crit=None):
+    """Merged forbidden dB intervals of one spec at a block of frequencies.
+
+    ``crit``: precomputed critical-point intervals (linear gain) for the outline method.
+    """
     if spec.kind == "tracking":
         out = _tracking_intervals(lim, rel, phi)
     else:
@@ -273,10 +352,9 @@ def _forbidden_set(spec, lim, rel, absP, absP0, phi, phases_deg, th=None, R=None
     pieces = [(out[0], out[1])]
     if out[2] is not None:
         pieces.append((out[2], out[3]))
-    if th is not None:
-        clo, chi = _critical_inside(th, R, phases_deg)
-        pieces.append((10.0 ** (clo / 20.0), 10.0 ** (chi / 20.0)))
-    mlo, mhi = _merge(pieces)
+    if crit is not None:
+        pieces.append((crit[0], crit[1]))
+    mlo, mhi = _merge([_chain_reduce(lo_, hi_) for lo_, hi_ in pieces])
     return _to_db(mlo), _to_db(mhi)
 
 
@@ -490,32 +568,34 @@ def compute_bounds(
         absP = np.abs(templates.response[wa][:, idx])
         absP0 = np.abs(templates.nominal[wa])
         if use_outline:
-            th = templates.relative_phase_deg[wa][:, templates.boundary]
-            R = templates.relative_mag_db[wa][:, templates.boundary]
+            clo, chi = _critical_cached(templates, ph)
+            crit = (clo[wa], chi[wa])
         else:
-            th = R = None
-        # frequencies are independent: split them over threads (numpy releases the GIL)
-        # (one frequency per task keeps the work arrays small and cache-friendly)
-        n_jobs = max(1, min(_N_THREADS, wa.size))
-        chunks = np.array_split(np.arange(wa.size), wa.size)
+            crit = None
+        # frequencies are independent: one block per frequency, spread over threads
+        # (numpy releases the GIL in its kernels)
+        blocks = [(np.array([i]), slice(None)) for i in range(wa.size)]
 
-        def job(c):
+        def job(block):
+            c, sl = block
             return _forbidden_set(
-                spec, lim[wa][c], rel[c], absP[c], absP0[c], phi, ph,
-                None if th is None else th[c], None if R is None else R[c],
+                spec, lim[wa][c], rel[c], absP[c], absP0[c], phi[sl],
+                None if crit is None else (crit[0][c], crit[1][c]),
             )
 
+        n_jobs = max(1, min(_N_THREADS, len(blocks)))
         if n_jobs == 1:
-            parts = [job(chunks[0])]
+            parts = [job(b) for b in blocks]
         else:
             with ThreadPoolExecutor(n_jobs) as pool:
-                parts = list(pool.map(job, chunks))
+                parts = list(pool.map(job, blocks))
         width = max(p[0].shape[2] for p in parts)
         lo = np.full((n_w, n_phi, width), np.nan)
         hi = np.full_like(lo, np.nan)
-        for c, (plo, phi_) in zip(chunks, parts, strict=True):
-            lo[wa[c], :, : plo.shape[2]] = plo
-            hi[wa[c], :, : plo.shape[2]] = phi_
+        for (c, sl), (plo, phi_) in zip(blocks, parts, strict=True):
+            k = plo.shape[2]
+            lo[wa[c][0], sl, :k] = plo[0]
+            hi[wa[c][0], sl, :k] = phi_[0]
     b = Bounds(
         spec.name,
         omega.copy(),
@@ -566,6 +646,31 @@ def combine(*bounds: Bounds, name: str = "combined", on_infeasible: str = "raise
         {"combined": list(specs)},
     )
     _handle_infeasible(out, on_infeasible)
+    return out
+
+
+def compute_all(
+    templates: TemplateSet,
+    specs: Sequence[Spec],
+    phases=None,
+    method: str = "auto",
+    on_infeasible: str = "raise",
+) -> dict[str, Bounds]:
+    """Bounds of several specs and their intersection.
+
+    Returns
+    -------
+    dict of str -> Bounds
+        One entry per spec (keyed by ``spec.name``, which must be unique) plus
+        ``"combined"``, the intersection.
+    """
+    names = [s.name for s in specs]
+    if len(set(names)) != len(names) or "combined" in names:
+        raise ValueError(f"spec names must be unique and not 'combined', got {names}")
+    out = {
+        s.name: compute_bounds(templates, s, phases, method, on_infeasible) for s in specs
+    }
+    out["combined"] = combine(*out.values(), on_infeasible=on_infeasible)
     return out
 
 

@@ -84,6 +84,8 @@ class TemplateSet:
     nominal_params: dict = field(default_factory=dict)
     name: str = "P"
     sampling: dict = field(default_factory=dict)
+    #: memo of derived arrays (e.g. bound-engine intermediates); not part of the value
+    cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self):
         w = check_frequencies(self.omega, increasing=True)
