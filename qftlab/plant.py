@@ -237,7 +237,8 @@ class ParametricPlant:
             logarithmic in ``b`` (the pole spans three decades, and a linear grid would put
             almost every sample where the phase hardly changes).
         """
-        kw.setdefault("spacing", {"a": "linear", "b": "log"})
+        log_b = element.b[0] > 0 or element.b[1] < 0
+        kw.setdefault("spacing", {"a": "linear", "b": "log" if log_b else "linear"})
         kw.setdefault("name", element.name)
         return cls(
             lambda s, a, b: a / (s * (s + b)),

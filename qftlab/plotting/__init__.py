@@ -5,5 +5,6 @@ when ``ax`` is None), and returns the figure objects. Nothing here calls ``plt.s
 """
 
 from .identification import *  # noqa: F401,F403
+from .nichols import *  # noqa: F401,F403
 from .style import *  # noqa: F401,F403
 from .timeplots import *  # noqa: F401,F403
