@@ -437,6 +437,32 @@ class Bounds:
             warnings.simplefilter("ignore", RuntimeWarning)
             return np.nanmin(lo, axis=-1)
 
+    def summary(self, phases=(-180.0, -90.0)) -> pd.DataFrame:
+        """Per design frequency: activity, feasibility and key edges of the bound (dB).
+
+        Columns ``omega, active, feasible, phases_bounded`` (number of grid phases with a
+        forbidden interval), ``top_max_db`` (highest finite top edge over all phases) and,
+        for each requested phase, ``top_at_<phase>`` (the top finite edge there; NaN if
+        nothing is forbidden at that phase).
+        """
+        up = self.upper_db
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            top = np.nanmax(up, axis=1)
+        df = pd.DataFrame(
+            {
+                "omega": self.omega,
+                "active": self.active,
+                "feasible": ~self.infeasible,
+                "phases_bounded": np.sum(~np.isnan(self.lo).all(axis=-1), axis=1),
+                "top_max_db": top,
+            }
+        )
+        for ph in phases:
+            j = int(np.argmin(np.abs(((self.phases - float(ph)) + 180.0) % 360.0 - 180.0)))
+            df[f"top_at_{float(ph):g}"] = up[:, j]
+        return df
+
     def to_dataframe(self, **columns) -> pd.DataFrame:
         """One row per forbidden interval.
 

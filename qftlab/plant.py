@@ -335,6 +335,16 @@ class ParametricPlant:
         box = ", ".join(f"{k} in [{lo:g}, {hi:g}]" for k, (lo, hi) in self.parameters.items())
         return f"ParametricPlant({self.name}: {box})"
 
+    def describe(self) -> dict:
+        """JSON- and table-friendly description: name, interval, nominal, spacing."""
+        out: dict = {"plant": self.name}
+        for k, (lo, hi) in self.parameters.items():
+            out[f"{k}_lo"] = lo
+            out[f"{k}_hi"] = hi
+            out[f"{k}_nominal"] = self.nominal[k]
+            out[f"{k}_spacing"] = self.spacing[k]
+        return out
+
     # ------------------------------------------------------------------ sampling
     def _counts(self, n) -> dict[str, int]:
         if isinstance(n, Mapping):

@@ -446,6 +446,8 @@ def tracking_model_parameters(
         "zero": float(c * wn),
         "pole": float(p),
         "extra_pole": float(d * p),
+        "zero_factor": c,
+        "pole_factor": d,
     }
 
 

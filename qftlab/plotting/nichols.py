@@ -156,6 +156,7 @@ def plot_bounds(bounds, ax=None, omega=None, color=None, label=True, style=None,
     -------
     fig, ax
     """
+    new_axes = ax is None
     fig, ax = _fig_ax(ax)
     items = bounds.items() if isinstance(bounds, dict) else [(bounds.spec, bounds)]
     items = list(items)
@@ -185,12 +186,13 @@ def plot_bounds(bounds, ax=None, omega=None, color=None, label=True, style=None,
                     seen.add(name)
                     ax.plot(ph, y, color=c, label=lab, **st)
             if label and name == items[-1][0]:
-                top = np.where(np.isfinite(hi), hi, np.nan)
-                if np.any(~np.isnan(top)):
-                    flat = np.nanargmax(np.nanmax(top, axis=1))
-                    ax.annotate(f"{b.omega[i]:g}", (ph[flat], np.nanmax(top[flat])),
+                top = np.where(np.isfinite(hi), hi, -np.inf).max(axis=1)
+                if np.any(np.isfinite(top)):
+                    k = int(np.argmax(top))
+                    ax.annotate(f"{b.omega[i]:g}", (ph[k], top[k]),
                                 textcoords="offset points", xytext=(2, 2), fontsize=6, color=c)
-    ax.set_xlim(-360, 0)
+    if new_axes:
+        ax.set_xlim(-360, 0)
     ax.set_xlabel("open-loop phase (deg)")
     ax.set_ylabel("open-loop magnitude (dB)")
     if legend and seen:
