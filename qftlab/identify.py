@@ -75,12 +75,21 @@ from dataclasses import dataclass
 import control
 import numpy as np
 import pandas as pd
-from scipy import optimize, signal
+from scipy import linalg, optimize
+from scipy.integrate import solve_ivp
+from scipy.interpolate import CubicHermiteSpline
+
+from .robot import TwoLinkArm
+from .simulate import SimulationError, simulate
 
 __all__ = [
     "MIN_SAMPLES",
+    "ClosedLoopValidation",
     "MimoIntegratorLag",
+    "box_centre_model",
     "check_record",
+    "closed_loop_poles",
+    "closed_loop_validation",
     "compare_intervals",
     "default_frequencies",
     "equivalent_diagonal_fit",
@@ -94,6 +103,7 @@ __all__ = [
     "input_condition_number",
     "integrator_lag_response",
     "interval_hull",
+    "pd_gains",
     "response_fit_percent",
     "simulate_integrator_lag",
     "torque_record",
@@ -467,6 +477,16 @@ class MimoIntegratorLag:
     a: np.ndarray
     b: np.ndarray
 
+    def __post_init__(self):
+        for name in ("a", "b"):
+            arr = np.array(getattr(self, name), dtype=float)
+            if arr.shape != (2, 2):
+                raise ValueError(f"{name} must be a 2 x 2 array (rows: outputs, columns: inputs), "
+                                 f"got shape {arr.shape}")
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"{name} contains NaN or infinite values")
+            object.__setattr__(self, name, arr)
+
     def element(self, i, j):
         """``P_ij`` (0-based indices) as a ``control.TransferFunction``."""
         return control.tf([self.a[i, j]], [1.0, self.b[i, j], 0.0])
@@ -477,13 +497,26 @@ class MimoIntegratorLag:
         return self.a[None] / (s * (s + self.b[None]))
 
     def simulate(self, t, u, y0=(0.0, 0.0)):
-        """Outputs (N, 2) for inputs ``u`` (N, 2), starting at rest at ``y0``."""
+        """Outputs (N, 2) for inputs ``u`` (N, 2), starting at rest at ``y0``.
+
+        ``t`` must be uniform; ``u`` is linearly interpolated between samples and the four
+        elements are simulated together by the exact discretisation of
+        :func:`simulate_integrator_lag`.
+        """
+        t = np.asarray(t, dtype=float)
         u = np.asarray(u, dtype=float)
-        out = np.tile(np.asarray(y0, dtype=float), (len(t), 1))
-        for i in range(2):
-            for j in range(2):
-                out[:, i] += simulate_integrator_lag(t, u[:, j], self.a[i, j], self.b[i, j])
-        return out
+        if u.shape != (t.size, 2):
+            raise ValueError(f"u must have shape ({t.size}, 2), one column per input, "
+                             f"got {u.shape}")
+        h = _uniform_step(t)
+        A = np.zeros((4, 2, 2))
+        A[:, 0, 1] = 1.0
+        A[:, 1, 1] = -self.b.ravel()
+        B = np.zeros((4, 2, 1))
+        B[:, 1, 0] = self.a.ravel()
+        w = u[:, [0, 1, 0, 1]].T[:, :, None]  # element (i, j) is driven by input j
+        x = _simulate_lti(A, B, h, w, np.zeros((4, 2)))[:, :, 0]  # (4, N)
+        return np.asarray(y0, dtype=float) + np.stack([x[0] + x[1], x[2] + x[3]], axis=1)
 
     def table(self):
         """DataFrame with columns element, a, b for P11, P12, P21, P22."""
@@ -552,13 +585,96 @@ def fit_mimo_integrator_lag(t, u, y, freqs=None, max_condition=30.0, start="free
 
 
 # ----------------------------------------------------------------------------- simulation, quality
+def _uniform_step(t, name="t"):
+    """Sample interval of a uniform, strictly increasing time grid (ValueError otherwise)."""
+    t = np.asarray(t, dtype=float)
+    if t.ndim != 1 or t.size < 2 or not np.all(np.isfinite(t)):
+        raise ValueError(f"{name} must be a 1-D array of at least 2 finite times in s")
+    dt = np.diff(t)
+    if np.any(dt <= 0):
+        raise ValueError(f"{name} must be strictly increasing")
+    h = (t[-1] - t[0]) / (t.size - 1)
+    if np.max(np.abs(dt - h)) > 1e-6 * h:
+        raise ValueError(f"{name} must be uniformly sampled (steps differ by more than 1e-6 "
+                         "relative); resample onto a uniform grid first")
+    return float(h)
+
+
+def _polynomial_hold(A, B, h, degree):
+    """Exact discretisation of ``x' = A x + B w`` for ``w`` polynomial within a step.
+
+    ``A`` (K, n, n), ``B`` (K, n, m).  With ``sigma = (t - t_k) / h`` in [0, 1] and
+    ``w`` a polynomial of degree ``degree`` in ``sigma``, returns ``(Phi, [G_0, .., G_d])``
+    with ``x[k+1] = Phi x[k] + sum_i G_i w^(i)(0)`` (``w^(i)`` the i-th ``sigma``-derivative),
+    from one matrix exponential of the system augmented by the chain of derivatives.
+    """
+    K, n, _ = A.shape
+    m = B.shape[2]
+    size = n + (degree + 1) * m
+    M = np.zeros((K, size, size))
+    M[:, :n, :n] = A * h
+    M[:, :n, n : n + m] = B * h
+    for d in range(degree):
+        M[:, n + d * m : n + (d + 1) * m, n + (d + 1) * m : n + (d + 2) * m] = np.eye(m)
+    E = linalg.expm(M)
+    return E[:, :n, :n], [E[:, :n, n + d * m : n + (d + 1) * m] for d in range(degree + 1)]
+
+
+def _linear_recursion(phi, f):
+    """All states of ``x[0] = f[0]``, ``x[k] = phi x[k-1] + f[k]``, without a loop over samples.
+
+    ``phi`` (K, n, n), ``f`` (K, N, n).  A doubling scan: after the pass with shift ``d`` each
+    entry holds ``sum phi^(k-j) f[j]`` over the last ``2 d`` samples, so ``ceil(log2 N)``
+    vectorised passes give ``x[k] = sum_{j <= k} phi^(k-j) f[j]``.
+    """
+    y = np.array(f, dtype=float)
+    power = np.array(phi, dtype=float)
+    d = 1
+    n_samples = y.shape[1]
+    while d < n_samples:
+        y[:, d:] += y[:, :-d] @ np.swapaxes(power, 1, 2)
+        d *= 2
+        if d < n_samples:
+            power = power @ power
+    return y
+
+
+def _simulate_lti(A, B, h, w, x0, wd=None):
+    """States (K, N, n) of K systems ``x' = A x + B w`` from ``x0`` (K, n).
+
+    ``w`` (K, N, m) are input samples.  Without ``wd`` the input is linear between samples
+    (first-order hold); with ``wd`` (K, N, m), the input's time derivative at the samples, it
+    is the cubic Hermite interpolant of ``(w, wd)``.  Both are exact discretisations.
+    """
+    w = np.asarray(w, dtype=float)
+
+    def apply(G, v):
+        return v @ np.swapaxes(G, 1, 2)
+
+    if wd is None:
+        phi, (g0, g1) = _polynomial_hold(A, B, h, 1)
+        drive = apply(g0 - g1, w[:, :-1]) + apply(g1, w[:, 1:])
+    else:
+        # sigma-derivatives at the start of a step of the Hermite cubic through
+        # (w_k, h wd_k) and (w_k+1, h wd_k+1): w_k, h wd_k, -6 w_k - 4 h wd_k + 6 w_k+1
+        # - 2 h wd_k+1, 12 w_k + 6 h wd_k - 12 w_k+1 + 6 h wd_k+1
+        phi, (g0, g1, g2, g3) = _polynomial_hold(A, B, h, 3)
+        wd = h * np.asarray(wd, dtype=float)
+        drive = (apply(g0 - 6 * g2 + 12 * g3, w[:, :-1]) + apply(g1 - 4 * g2 + 6 * g3, wd[:, :-1])
+                 + apply(6 * g2 - 12 * g3, w[:, 1:]) + apply(6 * g3 - 2 * g2, wd[:, 1:]))
+    f = np.empty((A.shape[0], w.shape[1], A.shape[1]))
+    f[:, 0] = x0
+    f[:, 1:] = drive
+    return _linear_recursion(phi, f)
+
+
 def simulate_integrator_lag(t, u, a, b, y0=0.0, yd0=0.0):
     """Response of ``a / (s (s + b))`` to a sampled input.
 
     Parameters
     ----------
     t : array_like, shape (N,)
-        Uniform sample times in s.
+        Uniform, strictly increasing sample times in s.
     u : array_like, shape (N,)
         Input samples, linearly interpolated between samples.
     a, b : float
@@ -569,13 +685,23 @@ def simulate_integrator_lag(t, u, a, b, y0=0.0, yd0=0.0):
     Returns
     -------
     ndarray, shape (N,)
-        Output samples.
+        Output samples: the exact solution for the interpolated input (first-order-hold
+        discretisation, evaluated without a loop over samples).
+
+    Raises
+    ------
+    ValueError
+        If ``t`` is not uniform and increasing or ``u`` does not have one sample per time.
     """
     t = np.asarray(t, dtype=float)
-    sys = signal.StateSpace([[0.0, 1.0], [0.0, -float(b)]], [[0.0], [float(a)]], [[1.0, 0.0]],
-                            [[0.0]])
-    _, yout, _ = signal.lsim(sys, np.asarray(u, dtype=float), t - t[0], X0=[y0, yd0])
-    return np.asarray(yout, dtype=float).reshape(len(t))
+    u = np.asarray(u, dtype=float)
+    if u.shape != t.shape:
+        raise ValueError(f"u must have one sample per time ({t.size}), got shape {u.shape}")
+    h = _uniform_step(t)
+    A = np.array([[[0.0, 1.0], [0.0, -float(b)]]])
+    B = np.array([[[0.0], [float(a)]]])
+    x = _simulate_lti(A, B, h, u[None, :, None], np.array([[float(y0), float(yd0)]]))
+    return x[0, :, 0]
 
 
 def fit_percent(y, yhat):
@@ -865,3 +991,372 @@ def compare_intervals(hull, published):
         rows.append((r.element, pa[0], pa[1], r.a_min, r.a_max, pb[0], pb[1], r.b_min, r.b_max))
     return pd.DataFrame(rows, columns=["element", "a_paper_lo", "a_paper_hi", "a_lo", "a_hi",
                                        "b_paper_lo", "b_paper_hi", "b_lo", "b_hi"])
+
+
+# ----------------------------------------------------------------------------- closed loop
+def _check_pair(name, value, unit):
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (2,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        raise ValueError(f"{name} must be two finite positive numbers (joint 1, joint 2) in "
+                         f"{unit}, got {value!r}")
+    return arr
+
+
+def _check_gains(kp, kd):
+    return _check_pair("kp", kp, "N·m/rad"), _check_pair("kd", kd, "N·m·s/rad")
+
+
+def pd_gains(inertia, omega_n=10.0, zeta=0.7):
+    """Diagonal PD gains that place the poles of ``J s^2`` at a given ``omega_n`` and ``zeta``.
+
+    For a joint with inertia ``J`` and no damping, ``J q'' = kp (r - q) + kd (r' - q')`` has
+    the characteristic polynomial ``s^2 + 2 zeta omega_n s + omega_n^2`` when
+    ``kp = J omega_n^2`` and ``kd = 2 zeta omega_n J``.
+
+    Parameters
+    ----------
+    inertia : array_like, shape (2,)
+        Nominal joint inertias ``J_1, J_2`` in kg·m² (e.g. the mean diagonal of ``M(q)``).
+    omega_n : float
+        Natural frequency in rad/s.
+    zeta : float
+        Damping ratio.
+
+    Returns
+    -------
+    kp : ndarray, shape (2,)
+        Proportional gains in N·m/rad.
+    kd : ndarray, shape (2,)
+        Derivative gains in N·m·s/rad.
+
+    Raises
+    ------
+    ValueError
+        If an inertia, ``omega_n`` or ``zeta`` is not finite and positive.
+    """
+    J = _check_pair("inertia", inertia, "kg·m²")
+    for name, v in (("omega_n", omega_n), ("zeta", zeta)):
+        if not (np.isscalar(v) and np.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a finite positive number, got {v!r}")
+    return J * omega_n**2, 2.0 * zeta * omega_n * J
+
+
+def box_centre_model(elements):
+    """The 2 × 2 plant at the centre of published parameter intervals.
+
+    Parameters
+    ----------
+    elements : dict
+        ``"P11", "P12", "P21", "P22"`` -> object with ``a=(lo, hi)`` and ``b=(lo, hi)``
+        (e.g. ``qftlab.paper.load().elements``).
+
+    Returns
+    -------
+    MimoIntegratorLag
+        ``a_ij`` and ``b_ij`` the midpoints of the intervals.
+
+    Raises
+    ------
+    ValueError
+        If an element is missing.
+    """
+    missing = [name for name, _, _ in _ELEMENTS if name not in elements]
+    if missing:
+        raise ValueError(f"elements lacks {missing}; pass intervals for P11, P12, P21, P22")
+    a = np.empty((2, 2))
+    b = np.empty((2, 2))
+    for name, i, j in _ELEMENTS:
+        a[i, j] = 0.5 * (elements[name].a[0] + elements[name].a[1])
+        b[i, j] = 0.5 * (elements[name].b[0] + elements[name].b[1])
+    return MimoIntegratorLag(a=a, b=b)
+
+
+def _loop_matrices(model):
+    """Open-loop realisation of a 2 × 2 integrator-lag plant with six states.
+
+    States ``[q1, q2, v11, v12, v21, v22]``: the outputs (relative to their initial values)
+    and the rate of each element, ``v_ij' = -b_ij v_ij + a_ij u_j``, ``q_i' = v_i1 + v_i2``.
+    Returns ``A (6, 6), B (6, 2), Cq (2, 6), Cv (2, 6)`` (``q = Cq x``, ``q' = Cv x``).
+    """
+    A = np.zeros((6, 6))
+    B = np.zeros((6, 2))
+    Cq = np.zeros((2, 6))
+    Cv = np.zeros((2, 6))
+    for i in range(2):
+        Cq[i, i] = 1.0
+        for j in range(2):
+            k = 2 + 2 * i + j
+            A[i, k] = 1.0
+            A[k, k] = -model.b[i, j]
+            B[k, j] = model.a[i, j]
+            Cv[i, k] = 1.0
+    return A, B, Cq, Cv
+
+
+def _closed_loop_matrix(A, B, Cq, Cv, kp, kd):
+    """``x' = (A - B (Kp Cq + Kd Cv)) x + B w`` with ``w = Kp (r - q0) + Kd r'``."""
+    return A - B @ (kp[:, None] * Cq + kd[:, None] * Cv)
+
+
+def _check_model(model, name="model"):
+    if not isinstance(model, MimoIntegratorLag):
+        raise TypeError(f"{name} must be a MimoIntegratorLag, got {type(model).__name__}")
+    return model
+
+
+def closed_loop_poles(model, kp, kd):
+    """Poles of the linear plant under diagonal PD control, ``u = Kp (r - q) + Kd (r' - q')``.
+
+    Parameters
+    ----------
+    model : MimoIntegratorLag
+        The 2 × 2 plant.
+    kp : array_like, shape (2,)
+        Proportional gains in N·m/rad (joint 1, joint 2), positive.
+    kd : array_like, shape (2,)
+        Derivative gains in N·m·s/rad, positive.
+
+    Returns
+    -------
+    ndarray, complex
+        Closed-loop poles in rad/s of a realisation without hidden modes: an element with
+        ``a_ij = 0`` contributes no state, and the two elements of a row with the same pole
+        (``|b_i1 - b_i2| <= 1e-9 max(1, |b|)``) share one.  Otherwise there are six.  The
+        loop is stable when all real parts are negative.
+
+    Raises
+    ------
+    ValueError
+        For gains that are not two finite positive numbers each.
+    """
+    model = _check_model(model)
+    kp, kd = _check_gains(kp, kd)
+    # states: q1, q2, then one rate per distinct (row, pole) with a non-zero gain
+    rates = []  # (row, pole, gains per input)
+    for i in range(2):
+        b1, b2 = model.b[i]
+        a_row = model.a[i]
+        if abs(b1 - b2) <= 1e-9 * max(1.0, abs(b1), abs(b2)):
+            if np.any(a_row != 0):
+                rates.append((i, b1, a_row.copy()))
+            continue
+        for j in range(2):
+            if a_row[j] != 0:
+                gains = np.zeros(2)
+                gains[j] = a_row[j]
+                rates.append((i, model.b[i, j], gains))
+    n = 2 + len(rates)
+    A = np.zeros((n, n))
+    B = np.zeros((n, 2))
+    Cq = np.zeros((2, n))
+    Cv = np.zeros((2, n))
+    Cq[0, 0] = Cq[1, 1] = 1.0
+    for k, (i, b, gains) in enumerate(rates, start=2):
+        A[i, k] = 1.0
+        A[k, k] = -b
+        B[k] = gains
+        Cv[i, k] = 1.0
+    return np.linalg.eigvals(_closed_loop_matrix(A, B, Cq, Cv, kp, kd))
+
+
+@dataclass(frozen=True)
+class ClosedLoopValidation:
+    """Tracking errors of a reference motion under PD control: truth and linear models.
+
+    Attributes
+    ----------
+    motion : str
+        Name of the reference trajectory.
+    t : ndarray, shape (N,)
+        Time in s.
+    reference : ndarray, shape (N, 2)
+        Reference joint angles ``r`` in rad.
+    e_truth : ndarray, shape (N, 2)
+        Tracking error ``r - q`` of the truth (the nonlinear arm) in rad.
+    e_models : dict
+        Model name -> tracking error (N, 2) in rad of that linear model's closed loop.
+    poles : dict
+        Model name -> closed-loop poles (:func:`closed_loop_poles`), rad/s.
+    """
+
+    motion: str
+    t: np.ndarray
+    reference: np.ndarray
+    e_truth: np.ndarray
+    e_models: dict
+    poles: dict
+
+    def coverage(self, names=None):
+        """Fraction of samples at which the truth's error lies inside the models' envelope.
+
+        Parameters
+        ----------
+        names : sequence of str, optional
+            Models spanning the envelope (default: all of :attr:`e_models`).
+
+        Returns
+        -------
+        ndarray, shape (2,)
+            Per joint, the fraction of samples with ``min_m e_m <= e_truth <= max_m e_m``
+            (``m`` over the models), in [0, 1].  1 means the family's predicted errors
+            bracket the arm's at every instant.
+
+        Raises
+        ------
+        ValueError
+            If a name is not among the models or none is given.
+        """
+        names = list(self.e_models) if names is None else list(names)
+        unknown = [n for n in names if n not in self.e_models]
+        if unknown or not names:
+            raise ValueError(f"names must be a non-empty subset of {list(self.e_models)}, "
+                             f"got {names}")
+        stack = np.stack([self.e_models[n] for n in names])
+        inside = (stack.min(axis=0) <= self.e_truth) & (self.e_truth <= stack.max(axis=0))
+        return inside.mean(axis=0)
+
+    def table(self):
+        """One row per model: fit of its error to the truth's, and the peak errors.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Columns ``motion, model, stable, max_pole_real, fit_e1, fit_e2, peak_e1,
+            peak_e2, peak_truth1, peak_truth2``: ``fit_ej`` is :func:`fit_percent` of the
+            model's error of joint j against the truth's,
+            ``100 (1 - ||e_lin - e_nl|| / ||e_nl - mean e_nl||)``; peaks are ``max |e|`` in
+            rad; ``max_pole_real`` is the largest real part of the model's closed-loop poles
+            in rad/s and ``stable`` is true when it is negative.
+        """
+        peak_nl = np.max(np.abs(self.e_truth), axis=0)
+        rows = []
+        for name, e in self.e_models.items():
+            fits = [fit_percent(self.e_truth[:, j], e[:, j]) for j in range(2)]
+            peak = np.max(np.abs(e), axis=0)
+            worst = float(np.max(self.poles[name].real))
+            rows.append((self.motion, name, worst < 0, worst, *fits, *peak, *peak_nl))
+        return pd.DataFrame(rows, columns=["motion", "model", "stable", "max_pole_real",
+                                           "fit_e1", "fit_e2", "peak_e1", "peak_e2",
+                                           "peak_truth1", "peak_truth2"])
+
+
+def _reference(trajectory):
+    for attr in ("t", "q", "qd", "qdd", "name"):
+        if not hasattr(trajectory, attr):
+            raise TypeError(f"trajectory must be a qftlab.paths.Trajectory (lacks {attr!r})")
+    t = np.asarray(trajectory.t, dtype=float)
+    h = _uniform_step(t, "trajectory.t")
+    arrays = []
+    for attr in ("q", "qd", "qdd"):
+        arr = np.asarray(getattr(trajectory, attr), dtype=float)
+        if arr.shape != (t.size, 2) or not np.all(np.isfinite(arr)):
+            raise ValueError(f"trajectory.{attr} must be finite with shape ({t.size}, 2)")
+        arrays.append(arr)
+    return t, h, *arrays
+
+
+def closed_loop_validation(plant, models, trajectory, kp, kd, method="DOP853", rtol=1e-8,
+                           atol=1e-10):
+    """Track a reference with diagonal PD control on the truth and on linear models.
+
+    The truth is driven by ``tau = G(q) + Kp (r - q) + Kd (r' - q')`` (gravity compensated,
+    so the PD part is the input ``u = tau - G(q)`` of the identification), every linear
+    2 × 2 model by ``u = Kp (r - q) + Kd (r' - q')``.  All loops start at ``q = r(0)``,
+    ``q' = r'(0)``.  The tracking errors ``e = r - q`` are compared at the samples of the
+    trajectory.
+
+    Parameters
+    ----------
+    plant : qftlab.robot.TwoLinkArm or MimoIntegratorLag
+        The truth.  A ``TwoLinkArm`` is simulated with :func:`qftlab.simulate.simulate`
+        under the torque law above.  A ``MimoIntegratorLag`` (an exactly linear truth, for
+        checks) is integrated with ``scipy.integrate.solve_ivp`` under ``u``.  In both cases
+        ``r`` and ``r'`` are cubic Hermite interpolants of the samples (``q, qd`` and
+        ``qd, qdd``), so the adaptive integrator sees a smooth reference.
+    models : dict
+        Name -> :class:`MimoIntegratorLag`, at least one.
+    trajectory : qftlab.paths.Trajectory
+        Reference ``r`` with rates and accelerations, uniformly sampled.
+    kp : array_like, shape (2,)
+        Proportional gains in N·m/rad, positive (e.g. from :func:`pd_gains`).
+    kd : array_like, shape (2,)
+        Derivative gains in N·m·s/rad, positive.
+    method, rtol, atol :
+        Integrator of the truth (``solve_ivp`` method and tolerances).  The default explicit
+        ``"DOP853"`` suits loops of moderate bandwidth; use ``"Radau"`` for stiff loops.
+
+    Returns
+    -------
+    ClosedLoopValidation
+        Errors of the truth and of every model, closed-loop poles; ``.table()`` gives the
+        fit percentages and peak errors.
+
+    Raises
+    ------
+    ValueError
+        For gains that are not two finite positive numbers each, an empty ``models``, a
+        trajectory that is not uniformly sampled or has wrong shapes.
+    TypeError
+        For a ``plant`` or a model of the wrong type.
+    qftlab.simulate.SimulationError
+        If the integration of the truth fails or the nonlinear closed loop diverges.
+
+    Notes
+    -----
+    The linear models are simulated together and exactly for the same cubic Hermite
+    reference (a cubic-hold discretisation of the six-state closed loop of each model, then
+    a vectorised doubling scan over the samples, no loop over time), so the linear and the
+    true loops differ only by the plant and the truth's integration tolerance.
+    A linear closed loop that is unstable is simulated as it is (its error grows); the
+    ``stable`` column of the table flags it.
+    """
+    kp, kd = _check_gains(kp, kd)
+    if not isinstance(models, dict) or not models:
+        raise ValueError("models must be a non-empty dict name -> MimoIntegratorLag")
+    for name, model in models.items():
+        _check_model(model, f"models[{name!r}]")
+    t, h, r, rd, rdd = _reference(trajectory)
+    q0, qd0 = r[0], rd[0]
+    w = kp * (r - q0) + kd * rd  # (N, 2), the reference part of the PD law, and its rate
+    wd = kp * rd + kd * rdd
+    r_of = CubicHermiteSpline(t, r, rd, axis=0)
+    rd_of = CubicHermiteSpline(t, rd, rdd, axis=0)
+
+    # the linear models, all at once
+    mats = [_loop_matrices(m) for m in models.values()]
+    A_cl = np.stack([_closed_loop_matrix(A, B, Cq, Cv, kp, kd) for A, B, Cq, Cv in mats])
+    B_all = np.stack([B for _, B, _, _ in mats])
+    x0 = np.zeros((len(mats), 6))
+    x0[:, 2] = qd0[0]  # initial rates carried by the diagonal elements
+    x0[:, 5] = qd0[1]
+    x = _simulate_lti(A_cl, B_all, h, np.broadcast_to(w, (len(mats), *w.shape)), x0,
+                      wd=np.broadcast_to(wd, (len(mats), *wd.shape)))
+    e_models = {name: r - q0 - x[k, :, :2] for k, name in enumerate(models)}
+    poles = {name: closed_loop_poles(m, kp, kd) for name, m in models.items()}
+
+    # the truth
+    if isinstance(plant, TwoLinkArm):
+        def law(tt, q, qd):
+            return plant.gravity(q) + kp * (r_of(tt) - q) + kd * (rd_of(tt) - qd)
+
+        out = simulate(plant, law, (t[0], t[-1]), q0, qd0, t_eval=t, method=method,
+                       rtol=rtol, atol=atol)
+        q_truth = out[["q1", "q2"]].to_numpy()
+    elif isinstance(plant, MimoIntegratorLag):
+        A, B, Cq, Cv = _loop_matrices(plant)
+
+        def rhs(tt, z):
+            u = kp * (r_of(tt) - q0 - Cq @ z) + kd * (rd_of(tt) - Cv @ z)
+            return A @ z + B @ u
+
+        z0 = np.zeros(6)
+        z0[2], z0[5] = qd0
+        sol = solve_ivp(rhs, (t[0], t[-1]), z0, method=method, t_eval=t, rtol=rtol, atol=atol)
+        if sol.status != 0:
+            raise SimulationError(f"the linear truth could not be integrated: {sol.message}")
+        q_truth = q0 + sol.y[:2].T
+    else:
+        raise TypeError(f"plant must be a TwoLinkArm or a MimoIntegratorLag, got "
+                        f"{type(plant).__name__}")
+    return ClosedLoopValidation(motion=str(trajectory.name), t=t, reference=r,
+                                e_truth=r - q_truth, e_models=e_models, poles=poles)

@@ -248,3 +248,160 @@ class TestBadInput:
             idf.fit_integrator_lag(t_grid, self.u, self.y, start="unknown")
         with pytest.raises(ValueError, match="positive"):
             idf.fit_integrator_lag(t_grid, self.u, self.y, freqs=[-1.0, 1.0, 2.0, 3.0])
+
+
+# ----------------------------------------------------------------------------- exact simulation
+@pytest.mark.parametrize(("a", "b"), [(1.3, 0.0), (2.0, -2.9), (0.5, 30.0)])
+def test_simulate_integrator_lag_matches_lsim(a, b):
+    """The loop-free exact discretisation agrees with scipy's lsim (same input hold)."""
+    from scipy import signal
+
+    rng = np.random.default_rng(3)
+    u = np.cumsum(rng.standard_normal(N)) * 0.01
+    sys = signal.StateSpace([[0, 1], [0, -b]], [[0], [a]], [[1, 0]], [[0]])
+    _, y_ref, _ = signal.lsim(sys, u, t_grid, X0=[0.2, 0.1])
+    y = idf.simulate_integrator_lag(t_grid, u, a, b, y0=0.2, yd0=0.1)
+    np.testing.assert_allclose(y, y_ref, rtol=1e-10, atol=1e-12)
+    with pytest.raises(ValueError, match="uniform"):
+        idf.simulate_integrator_lag(t_grid**1.01, u, a, b)
+
+
+def test_mimo_model_validates_shapes():
+    with pytest.raises(ValueError, match="2 x 2"):
+        idf.MimoIntegratorLag(a=np.ones(4), b=np.ones((2, 2)))
+    with pytest.raises(ValueError, match="NaN"):
+        idf.MimoIntegratorLag(a=np.ones((2, 2)), b=np.full((2, 2), np.nan))
+
+
+# ----------------------------------------------------------------------------- closed loop
+from qftlab import paper, paths  # noqa: E402
+from qftlab.robot import TwoLinkArm  # noqa: E402
+
+DECOUPLED = idf.MimoIntegratorLag(a=np.array([[0.9, 0.0], [0.0, 2.3]]),
+                                  b=np.array([[1.0, 0.7], [0.4, 15.0]]))
+SHORT_MOTION = paths.joint_motion("short", 2.5, (-1.0, 1.5), (-0.4, 0.5),
+                                  (((0.15, 4, 0.7),), ((0.25, 3, 0.0),)))
+
+
+def test_pd_gains_place_the_poles():
+    kp, kd = idf.pd_gains([1.2, 0.36], omega_n=10.0, zeta=0.7)
+    np.testing.assert_allclose(kp, [120.0, 36.0])
+    np.testing.assert_allclose(kd, [16.8, 5.04])
+    inertia_model = idf.MimoIntegratorLag(a=np.diag([1 / 1.2, 1 / 0.36]), b=np.zeros((2, 2)))
+    poles = idf.closed_loop_poles(inertia_model, kp, kd)
+    assert poles.size == 4  # zero-gain elements and equal poles add no hidden modes
+    np.testing.assert_allclose(np.abs(poles), 10.0, rtol=1e-10)
+    np.testing.assert_allclose(-poles.real / np.abs(poles), 0.7, rtol=1e-10)
+    for bad in ({"inertia": [1.0]}, {"inertia": [1.0, -1.0]}, {"inertia": [1.0, 1.0],
+                                                                  "omega_n": 0.0}):
+        with pytest.raises(ValueError):
+            idf.pd_gains(**{"omega_n": 10.0, **bad})
+
+
+def test_closed_loop_poles_decoupled_analytic():
+    """Decoupled a/(s(s+b)) under PD: roots of s^2 + (b + a kd) s + a kp per joint."""
+    kp, kd = np.array([80.0, 30.0]), np.array([9.0, 4.0])
+    expected = np.concatenate([
+        np.roots([1.0, 1.0 + 0.9 * 9.0, 0.9 * 80.0]), np.roots([1.0, 15.0 + 2.3 * 4.0, 2.3 * 30.0])])
+    got = idf.closed_loop_poles(DECOUPLED, kp, kd)
+    np.testing.assert_allclose(np.sort_complex(got), np.sort_complex(expected), rtol=1e-10)
+
+
+def test_closed_loop_stability_nominal_and_unstable():
+    arm = TwoLinkArm()
+    q_all = np.concatenate([tr.q for tr in paths.identification_trajectories(dt=1e-2)])
+    inertia = np.diagonal(arm.mass_matrix(q_all).mean(axis=0))
+    kp, kd = idf.pd_gains(inertia, 10.0, 0.7)
+    centre = idf.box_centre_model(paper.load().elements)
+    np.testing.assert_allclose(centre.a, [[0.86, 0.495], [-0.1505, 2.35]])
+    assert np.all(idf.closed_loop_poles(centre, kp, kd).real < 0)
+    # a negative diagonal gain turns the PD loop unstable: the check can fail
+    flipped = idf.MimoIntegratorLag(a=centre.a * np.array([[-1.0, 1.0], [1.0, 1.0]]), b=centre.b)
+    assert np.max(idf.closed_loop_poles(flipped, kp, kd).real) > 0
+    # an open-loop pole shared by a row that the PD cannot see is not reported
+    shared = idf.MimoIntegratorLag(a=np.array([[1.0, -0.5], [-0.5, 2.0]]),
+                                   b=np.array([[0.2, 0.3], [-3.0, -3.0]]))
+    assert idf.closed_loop_poles(shared, kp, kd).size == 5
+
+
+def test_closed_loop_linear_truth_agrees():
+    """Exactly linear decoupled truth: the vectorised cubic-hold closed loop matches the
+    adaptive ODE solution of the same loop, and a model with a wrong gain does not."""
+    kp, kd = idf.pd_gains([1 / 0.9, 1 / 2.3], 10.0, 0.7)
+    other = idf.MimoIntegratorLag(a=DECOUPLED.a * 1.5, b=DECOUPLED.b)
+    res = idf.closed_loop_validation(DECOUPLED, {"same": DECOUPLED, "other": other},
+                                     SHORT_MOTION, kp, kd, rtol=1e-11, atol=1e-13)
+    e = res.e_truth
+    assert np.abs(e).max() > 1e-3  # the reference is not tracked trivially
+    assert np.abs(res.e_models["same"] - e).max() < 1e-9  # measured 9e-12
+    np.testing.assert_allclose(e[0], 0.0, atol=1e-14)  # starts on the reference
+    table = res.table()
+    assert list(table.columns) == ["motion", "model", "stable", "max_pole_real", "fit_e1",
+                                   "fit_e2", "peak_e1", "peak_e2", "peak_truth1",
+                                   "peak_truth2"]
+    same = table.set_index("model").loc["same"]
+    assert same.fit_e1 > 99.99 and same.fit_e2 > 99.99 and same.stable
+    assert same.peak_e1 == pytest.approx(np.abs(e[:, 0]).max(), rel=1e-5)
+    worse = table.set_index("model").loc["other"]
+    assert worse.fit_e1 < 90 and worse.fit_e2 < 90  # a wrong gain is seen in the error
+
+
+def test_closed_loop_arm_small_motion_matches_linearisation():
+    """For a tiny motion the gravity-compensated arm is M(q0)^-1/s^2: the fit is near 100 %,
+    and clearly lower for a model with 30 % too much gain."""
+    arm = TwoLinkArm()
+    q0 = (-1.0, 1.5)
+    tiny = paths.joint_motion("tiny", 2.0, q0, (0.002, -0.002),
+                              (((0.001, 2, 0.0),), ((0.001, 3, 0.5),)))
+    Minv = np.linalg.inv(arm.mass_matrix(np.array(q0)))
+    lin = idf.MimoIntegratorLag(a=Minv, b=np.zeros((2, 2)))
+    off = idf.MimoIntegratorLag(a=1.3 * Minv, b=np.zeros((2, 2)))
+    kp, kd = idf.pd_gains(np.diagonal(arm.mass_matrix(np.array(q0))), 10.0, 0.7)
+    table = idf.closed_loop_validation(arm, {"lin": lin, "off": off}, tiny, kp, kd).table()
+    table = table.set_index("model")
+    assert min(table.loc["lin", ["fit_e1", "fit_e2"]]) > 99.0
+    assert max(table.loc["off", ["fit_e1", "fit_e2"]]) < 95.0
+
+
+class TestClosedLoopBadInput:
+    kp, kd = np.array([80.0, 30.0]), np.array([9.0, 4.0])
+
+    @pytest.mark.parametrize(("kp", "kd"), [([80.0], [9.0, 4.0]), ([80.0, -1.0], [9.0, 4.0]),
+                                            ([80.0, 30.0], [9.0, np.nan]),
+                                            ([[80.0, 0.0], [0.0, 30.0]], [9.0, 4.0])])
+    def test_bad_gains(self, kp, kd):
+        with pytest.raises(ValueError, match="kp|kd"):
+            idf.closed_loop_validation(DECOUPLED, {"m": DECOUPLED}, SHORT_MOTION, kp, kd)
+        with pytest.raises(ValueError, match="kp|kd"):
+            idf.closed_loop_poles(DECOUPLED, kp, kd)
+
+    def test_bad_models_plant_and_trajectory(self):
+        with pytest.raises(ValueError, match="non-empty"):
+            idf.closed_loop_validation(DECOUPLED, {}, SHORT_MOTION, self.kp, self.kd)
+        with pytest.raises(TypeError, match="MimoIntegratorLag"):
+            idf.closed_loop_validation(DECOUPLED, {"m": np.eye(2)}, SHORT_MOTION, self.kp,
+                                       self.kd)
+        with pytest.raises(TypeError, match="plant"):
+            idf.closed_loop_validation("arm", {"m": DECOUPLED}, SHORT_MOTION, self.kp, self.kd)
+        tr = SHORT_MOTION
+        warped = paths.Trajectory(t=tr.t**1.01, q=tr.q, qd=tr.qd, qdd=tr.qdd, name="warped")
+        with pytest.raises(ValueError, match="uniform"):
+            idf.closed_loop_validation(DECOUPLED, {"m": DECOUPLED}, warped, self.kp, self.kd)
+        with pytest.raises(ValueError, match="P22"):
+            idf.box_centre_model({"P11": paper.load().elements["P11"]})
+
+
+def test_coverage_of_the_error_envelope():
+    t = np.linspace(0.0, 1.0, 101)
+    e = np.stack([np.sin(6 * t), np.cos(4 * t)], axis=1)
+    res = idf.ClosedLoopValidation(motion="m", t=t, reference=e, e_truth=e,
+                                   e_models={"lo": e - 0.1, "hi": e + 0.1, "below": e - 0.5},
+                                   poles={})
+    np.testing.assert_allclose(res.coverage(), [1.0, 1.0])
+    np.testing.assert_allclose(res.coverage(["lo", "below"]), [0.0, 0.0])
+    half = res.e_models["hi"].copy()
+    half[:50, 0] = e[:50, 0] - 0.2
+    res.e_models["half"] = half
+    np.testing.assert_allclose(res.coverage(["lo", "half"]), [51 / 101, 1.0])
+    with pytest.raises(ValueError, match="subset"):
+        res.coverage(["nope"])

@@ -7,6 +7,7 @@ import numpy as np
 from .style import subplots
 
 __all__ = [
+    "plot_closed_loop_errors",
     "plot_identified_intervals",
     "plot_output_fit",
     "plot_tip_paths",
@@ -162,4 +163,44 @@ def plot_identified_intervals(identified, paper, ax=None):
         a.invert_yaxis()
         a.set_xlabel(f"${par}$" + (" (rad/s)" if par == "b" else ""))
     axes[0].legend(loc="best", fontsize=7)
+    return fig, axes
+
+
+def plot_closed_loop_errors(cases, ylim_factor=None, ax=None):
+    """Tracking errors of the nonlinear arm and of linear models in the same PD loop.
+
+    Parameters
+    ----------
+    cases : sequence of (title, t, e_truth, curves)
+        One column per case: time ``t`` (s), the truth's error ``e_truth`` (N, 2) in rad,
+        drawn black, and ``curves``, a dict label -> error (N, 2) in rad of a linear model.
+        Errors are drawn in mrad.
+    ylim_factor : float, optional
+        If given, each panel shows ``±ylim_factor`` times the truth's peak error, so that
+        curves far larger than the arm's leave the panel instead of flattening it.
+    ax : array of matplotlib axes, shape (2, len(cases)), optional
+
+    Returns
+    -------
+    fig, axes
+    """
+    n = len(cases)
+    fig, axes = _new(ax, 2, n, width="double", height=3.8, squeeze=False, sharex="col")
+    styles = [("tab:blue", "--"), ("tab:red", "-."), ("tab:orange", ":"),
+              ("tab:green", (0, (5, 1, 1, 1)))]
+    for k, (title, t, e_truth, curves) in enumerate(cases):
+        for j in range(2):
+            a = axes[j, k]
+            a.plot(t, 1e3 * e_truth[:, j], "k", lw=1.4, label="nonlinear arm")
+            for m, (label, e) in enumerate(curves.items()):
+                color, ls = styles[m % len(styles)]
+                a.plot(t, 1e3 * e[:, j], color=color, linestyle=ls, label=label)
+            if ylim_factor is not None:
+                lim = ylim_factor * 1e3 * np.max(np.abs(e_truth[:, j]))
+                a.set_ylim(-lim, lim)
+            if k == 0:
+                a.set_ylabel(f"$e_{j + 1}$ (mrad)")
+        axes[0, k].set_title(title)
+        axes[1, k].set_xlabel("time (s)")
+    axes[0, 0].legend(loc="best", fontsize=6)
     return fig, axes
