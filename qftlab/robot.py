@@ -11,7 +11,7 @@ have a last axis of length 2 (joint 1, joint 2) in rad, rad/s, rad/s² and N·m.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -48,6 +48,7 @@ class TwoLinkArm:
     l1: float = 0.4
     l2: float = 0.6
     g: float = 9.8
+    _coef: dict = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         for name in ("m1", "m2", "l1", "l2"):
@@ -56,6 +57,8 @@ class TwoLinkArm:
                 raise ValueError(f"{name} must be a positive finite number, got {v!r}")
         if not (np.isfinite(self.g) and self.g >= 0):
             raise ValueError(f"g must be a non-negative finite number, got {self.g!r}")
+        # the eq. 8 coefficients, derived once: the dynamics are evaluated in ODE hot loops
+        object.__setattr__(self, "_coef", self._derive_coefficients())
 
     # -- model-error studies -------------------------------------------------------------
     def scaled(self, factor: float, params=("m1", "m2", "l1", "l2")) -> TwoLinkArm:
@@ -86,6 +89,9 @@ class TwoLinkArm:
             ``M12_cos`` of M12; ``M22``; ``G1_cos_q1`` and ``G_cos_q12`` (N·m) of the gravity
             torques.
         """
+        return dict(self._coef)
+
+    def _derive_coefficients(self) -> dict[str, float]:
         m1, m2, l1, l2, g = self.m1, self.m2, self.l1, self.l2, self.g
         return {
             "M11_const": (m1 / 3 + m2) * l1**2 + m2 * l2**2 / 3,
@@ -101,7 +107,7 @@ class TwoLinkArm:
     def mass_matrix(self, q) -> np.ndarray:
         """Inertia matrix M(q), shape ``(..., 2, 2)``, kg·m²."""
         q = _joint_array(q, "q")
-        c = self.coefficients()
+        c = self._coef
         c2 = np.cos(q[..., 1])
         m11 = c["M11_const"] + c["M11_cos"] * c2
         m12 = c["M12_const"] + c["M12_cos"] * c2
@@ -134,34 +140,44 @@ class TwoLinkArm:
     def gravity(self, q) -> np.ndarray:
         """Gravity torques G(q), shape ``(..., 2)``, N·m."""
         q = _joint_array(q, "q")
-        c = self.coefficients()
+        c = self._coef
         c12 = np.cos(q[..., 0] + q[..., 1])
         return np.stack([c["G1_cos_q1"] * np.cos(q[..., 0]) + c["G_cos_q12"] * c12,
                          c["G_cos_q12"] * c12], -1)
 
+    def _terms(self, q, qd):
+        """Entries of M, the Coriolis vector C q' and G, elementwise (no matrices built)."""
+        c = self._coef
+        q1, q2 = q[..., 0], q[..., 1]
+        w1, w2 = qd[..., 0], qd[..., 1]
+        c2, s2 = np.cos(q2), np.sin(q2)
+        m11 = c["M11_const"] + c["M11_cos"] * c2
+        m12 = c["M12_const"] + c["M12_cos"] * c2
+        m22 = c["M22"]
+        h = c["M12_cos"] * s2  # = m2 l1 l2 sin(q2) / 2
+        c12 = np.cos(q1 + q2)
+        bias1 = -h * (2.0 * w1 * w2 + w2 * w2) + c["G1_cos_q1"] * np.cos(q1) + c["G_cos_q12"] * c12
+        bias2 = h * w1 * w1 + c["G_cos_q12"] * c12
+        return m11, m12, m22, bias1, bias2
+
     def inverse_dynamics(self, q, qd, qdd) -> np.ndarray:
         """Joint torques tau = M q'' + C q' + G, shape ``(..., 2)``, N·m."""
+        q = _joint_array(q, "q")
+        qd = _joint_array(qd, "qd")
         qdd = _joint_array(qdd, "qdd")
-        qd_arr = _joint_array(qd, "qd")
-        m = self.mass_matrix(q)
-        cm = self.coriolis(q, qd_arr)
-        return (
-            np.einsum("...ij,...j->...i", m, qdd)
-            + np.einsum("...ij,...j->...i", cm, qd_arr)
-            + self.gravity(q)
-        )
+        m11, m12, m22, b1, b2 = self._terms(q, qd)
+        a1, a2 = qdd[..., 0], qdd[..., 1]
+        return np.stack([m11 * a1 + m12 * a2 + b1, m12 * a1 + m22 * a2 + b2], -1)
 
     def forward_dynamics(self, q, qd, tau) -> np.ndarray:
         """Joint accelerations q'' = M⁻¹ (tau − C q' − G), shape ``(..., 2)``, rad/s²."""
+        q = _joint_array(q, "q")
+        qd = _joint_array(qd, "qd")
         tau = _joint_array(tau, "tau")
-        qd_arr = _joint_array(qd, "qd")
-        m = self.mass_matrix(q)
-        coriolis = np.einsum("...ij,...j->...i", self.coriolis(q, qd_arr), qd_arr)
-        rhs = tau - coriolis - self.gravity(q)
-        det = m[..., 0, 0] * m[..., 1, 1] - m[..., 0, 1] ** 2
-        a0 = (m[..., 1, 1] * rhs[..., 0] - m[..., 0, 1] * rhs[..., 1]) / det
-        a1 = (m[..., 0, 0] * rhs[..., 1] - m[..., 0, 1] * rhs[..., 0]) / det
-        return np.stack([a0, a1], -1)
+        m11, m12, m22, b1, b2 = self._terms(q, qd)
+        r1, r2 = tau[..., 0] - b1, tau[..., 1] - b2
+        det = m11 * m22 - m12 * m12
+        return np.stack([(m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det], -1)
 
     # -- energy ------------------------------------------------------------------------------
     def kinetic_energy(self, q, qd) -> np.ndarray:
