@@ -84,26 +84,38 @@ def _to_db(g: np.ndarray) -> np.ndarray:
 
 
 def _quadratic_forbidden(A, B, C):
-    """Forbidden ``g > 0`` of ``A g² + B g + C < 0`` as two intervals of ``g`` (NaN = none).
+    """Forbidden ``g > 0`` of ``A g² + 2 B g + C < 0`` as two intervals of ``g``.
 
-    Returns ``lo1, hi1, lo2, hi2`` (linear gain, broadcast shape): the first interval is
-    bounded or open below (``lo1 = 0``), the second open above (``hi2 = inf``); the second
-    is ``None`` when ``A > 0`` everywhere (it cannot occur then).
+    Note the factor 2: ``B`` is half the linear coefficient. Returns ``lo1, hi1, lo2, hi2``
+    (linear gain, broadcast shape): the first interval is bounded or open below
+    (``lo1 = 0``), the second open above (``hi2 = inf``); the second is ``None`` when
+    ``A > 0`` everywhere (it cannot occur then). Empty intervals come out as NaN or with
+    ``lo >= hi``; consumers treat both as empty.
     """
-    A, B, C = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (A, B, C)))
+    A, B, C = (np.asarray(x, dtype=float) for x in (A, B, C))
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        disc = B * B - 4.0 * A * C
+        if np.all(A > 0):
+            # fast path: one bounded interval between the real roots (NaN if none)
+            disc = B * B - A * C
+            np.sqrt(disc, out=disc)  # NaN where there are no real roots
+            np.copysign(disc, B, out=disc)
+            disc += B  # t = B + sign(B) sqrt(B² - AC); roots -t/A and -C/t
+            x1 = np.divide(disc, -A)
+            x2 = np.divide(-C, disc)
+            rhi = np.maximum(x1, x2)
+            np.minimum(x1, x2, out=x1)
+            np.maximum(x1, 0.0, out=x1)
+            return x1, rhi, None, None
+        A, B, C = np.broadcast_arrays(A, B, C)
+        disc = B * B - A * C
         real = disc > 0
         sq = np.sqrt(np.where(real, disc, 0.0))
-        q = -0.5 * (B + np.copysign(sq, B))
+        q = -(B + np.copysign(sq, B))
         x1 = q / A
         x2 = C / q
         rlo = np.fmin(x1, x2)
         rhi = np.fmax(x1, x2)
-        if np.all(A > 0):
-            ok = real & (rhi > 0)
-            return np.where(ok, np.maximum(rlo, 0.0), np.nan), np.where(ok, rhi, np.nan), None, None
-        lin = -C / B  # root of the linear case A = 0
+        lin = -C / (2.0 * B)  # root of the linear case A = 0
     pos, neg, zer = A > 0, A < 0, A == 0
     nan, inf = np.nan, np.inf
     # first slot: bounded (A > 0), (0, r_lo) or everything (A < 0), (0, -C/B) (A = 0, B > 0)
@@ -139,19 +151,15 @@ def _chain_reduce(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarra
     rows = int(np.prod(lead))
     lo = lo.reshape(rows, n)
     hi = hi.reshape(rows, n)
-    valid = lo < hi
-    with np.errstate(invalid="ignore"):
-        joined = (
-            valid[:, 1:]
-            & valid[:, :-1]
-            & (lo[:, 1:] <= hi[:, :-1])
-            & (lo[:, :-1] <= hi[:, 1:])
-        )
+    # Neighbours overlap -> same run. Empty entries (NaN, or lo >= hi) need no special
+    # care: NaN never joins, and a finite empty entry joins only neighbours that contain
+    # both its ends, so runs through it are still connected; runs of empties are dropped.
+    joined = (lo[:, 1:] <= hi[:, :-1]) & (lo[:, :-1] <= hi[:, 1:])
     brk = np.ones((rows, n), bool)
     brk[:, 1:] = ~joined
     starts = np.flatnonzero(brk)
-    clo = np.minimum.reduceat(np.where(valid, lo, np.inf).ravel(), starts)
-    chi = np.maximum.reduceat(np.where(valid, hi, -np.inf).ravel(), starts)
+    clo = np.minimum.reduceat(np.ascontiguousarray(lo).ravel(), starts)
+    chi = np.maximum.reduceat(np.ascontiguousarray(hi).ravel(), starts)
     keep = clo < chi
     r = starts[keep] // n
     rank = np.arange(r.size) - np.searchsorted(r, r, side="left")
@@ -213,11 +221,14 @@ def _merge(lo, hi=None) -> tuple[np.ndarray, np.ndarray]:
 
 
 # ---------------------------------------------------------------------- per spec
-def _point_coefficients(spec: Spec, W, rel, absP, absP0, phi):
-    """Quadratic coefficients ``A, B, C`` of a point spec, shape (n_w, n_phi, K)."""
+def _point_coefficients(spec: Spec, W, rel, absP, absP0, phi, cpsi=None):
+    """Quadratic coefficients ``A, B, C`` of a point spec, shape (n_w, n_phi, K).
+
+    ``cpsi``: precomputed ``cos(phi + theta_k)`` (shared by all point specs).
+    """
     r = np.abs(rel)[:, None, :]
-    theta = np.angle(rel)[:, None, :]
-    cpsi = np.cos(phi[None, :, None] + theta)
+    if cpsi is None:
+        cpsi = np.cos(phi[None, :, None] + np.angle(rel)[:, None, :])
     W2 = (W**2)[:, None, None]
     kind = spec.numerator
     if kind == "loop":
@@ -231,7 +242,7 @@ def _point_coefficients(spec: Spec, W, rel, absP, absP0, phi):
     else:
         raise TypeError(f"unsupported spec type {type(spec).__name__}")
     A = W2 * r * r - alpha * alpha
-    B = 2.0 * W2 * r * cpsi
+    B = (W2 * r) * cpsi  # half the linear coefficient
     C = W2 - beta * beta
     return A, B, C
 
@@ -289,8 +300,8 @@ def _tracking_intervals(lam, rel, phi, hulls=None):
     b_sel = np.take_along_axis(np.broadcast_to(b_m[:, None, :], a_m.shape), order, axis=-1)
     lam2 = (lam**2)[:, None, None, None]
     A = lam2 - 1.0
-    B = 2.0 * (lam2 * a_k[:, :, None, :] - a_sel[..., None])
-    C = lam2 * b_k[:, None, None, :] - b_sel[..., None]
+    B = (lam2[..., 0] * a_k)[:, :, None, :] - a_sel[..., None]  # half the linear coefficient
+    C = (lam2[:, :, :, 0] * b_k[:, None, :])[:, :, None, :] - b_sel[..., None]
     n_w, n_phi = B.shape[:2]
     out = _quadratic_forbidden(A, B, C)
     return tuple(None if x is None else x.reshape(n_w, n_phi, -1) for x in out)
@@ -302,29 +313,39 @@ def _critical_inside(th: np.ndarray, R: np.ndarray, phases_deg: np.ndarray):
     ``th``, ``R``: relative phase (degrees, continuous) and magnitude (dB) of the outline
     vertices, ``(n_w, E)``, in polygon order.
     """
-    th_n = np.roll(th, -1, axis=1)
-    R_n = np.roll(R, -1, axis=1)
+    n_w = th.shape[0]
+    n_phi = phases_deg.size
     # -1/L0 = P/P0  <=>  relative phase -180 - phi (mod 360), relative magnitude -g_dB
     tmin = th.min(axis=1)[:, None]
+    tmax = th.max(axis=1)[:, None]
     target = -180.0 - phases_deg[None, :]
     target = tmin + np.mod(target - tmin, 360.0)  # (n_w, n_phi)
-    t = target[:, :, None]
-    a, an = th[:, None, :], th_n[:, None, :]
-    cross = ((a <= t) & (t < an)) | ((an <= t) & (t < a))
+    # only the (omega, phase) pairs whose target phase falls inside the template matter
+    wi, pj = np.nonzero(target <= tmax)
+    out_shape = (n_w, n_phi, 1)
+    if wi.size == 0:
+        return np.full(out_shape, np.nan), np.full(out_shape, np.nan)
+    a = th[wi]
+    an = np.roll(th, -1, axis=1)[wi]
+    r0 = R[wi]
+    r1 = np.roll(R, -1, axis=1)[wi]
+    tt = target[wi, pj][:, None]
+    cross = ((a <= tt) & (tt < an)) | ((an <= tt) & (tt < a))
     with np.errstate(invalid="ignore", divide="ignore"):
-        frac = (t - a) / (an - a)
-        rc = R[:, None, :] + frac * (R_n - R)[:, None, :]
-    rc = np.where(cross, rc, np.inf)
-    rc = np.sort(rc, axis=2)
-    m = int(cross.sum(axis=2).max(initial=0))
+        rc = r0 + (tt - a) / (an - a) * (r1 - r0)
+    rc = np.sort(np.where(cross, rc, np.inf), axis=1)
+    m = int(cross.sum(axis=1).max(initial=0))
     m -= m % 2
     if m == 0:
-        shape = target.shape + (1,)
-        return np.full(shape, np.nan), np.full(shape, np.nan)
-    rc = rc[:, :, :m]
-    lo_r, hi_r = rc[:, :, 0::2], rc[:, :, 1::2]
+        return np.full(out_shape, np.nan), np.full(out_shape, np.nan)
+    rc = rc[:, :m]
+    lo_r, hi_r = rc[:, 0::2], rc[:, 1::2]
     ok = np.isfinite(lo_r) & np.isfinite(hi_r)
-    return np.where(ok, -hi_r, np.nan), np.where(ok, -lo_r, np.nan)
+    lo = np.full((n_w, n_phi, m // 2), np.nan)
+    hi = np.full_like(lo, np.nan)
+    lo[wi, pj] = np.where(ok, -hi_r, np.nan)
+    hi[wi, pj] = np.where(ok, -lo_r, np.nan)
+    return lo, hi
 
 
 def _critical_cached(templates: TemplateSet, phases_deg: np.ndarray):
@@ -340,7 +361,7 @@ def _critical_cached(templates: TemplateSet, phases_deg: np.ndarray):
     return cache[key]
 
 
-def _forbidden_set(spec, lim, rel, absP, absP0, phi, crit=None):
+def _forbidden_set(spec, lim, rel, absP, absP0, phi, crit=None, cpsi=None):
     """Merged forbidden dB intervals of one spec at a block of frequencies.
 
     ``crit``: precomputed critical-point intervals (linear gain) for the outline method.
@@ -348,7 +369,7 @@ def _forbidden_set(spec, lim, rel, absP, absP0, phi, crit=None):
     if spec.kind == "tracking":
         out = _tracking_intervals(lim, rel, phi)
     else:
-        out = _quadratic_forbidden(*_point_coefficients(spec, lim, rel, absP, absP0, phi))
+        out = _quadratic_forbidden(*_point_coefficients(spec, lim, rel, absP, absP0, phi, cpsi))
     pieces = [(out[0], out[1])]
     if out[2] is not None:
         pieces.append((out[2], out[3]))
@@ -598,6 +619,13 @@ def compute_bounds(
             crit = (clo[wa], chi[wa])
         else:
             crit = None
+        cpsi = None
+        if spec.kind != "tracking":
+            key = ("cospsi", ph.tobytes(), use_outline)
+            if key not in templates.cache:
+                theta = np.angle(templates.relative[:, idx])
+                templates.cache[key] = np.cos(phi[None, :, None] + theta[:, None, :])
+            cpsi = templates.cache[key][wa]
         # frequencies are independent: one block per frequency, spread over threads
         # (numpy releases the GIL in its kernels)
         blocks = [(np.array([i]), slice(None)) for i in range(wa.size)]
@@ -607,6 +635,7 @@ def compute_bounds(
             return _forbidden_set(
                 spec, lim[wa][c], rel[c], absP[c], absP0[c], phi[sl],
                 None if crit is None else (crit[0][c], crit[1][c]),
+                None if cpsi is None else cpsi[c],
             )
 
         n_jobs = max(1, min(_N_THREADS, len(blocks)))

@@ -147,9 +147,13 @@ def test_quadratic_cases_and_degenerate_leading_coefficient():
     A = np.array([1.0, 1.0, -1.0, -1.0, 0.0, 0.0, 0.0, 0.0])
     B = np.array([-3.0, 3.0, 3.0, 0.0, 1.0, -1.0, 0.0, 0.0])
     C = np.array([2.0, 2.0, -2.0, -1.0, -2.0, 2.0, -1.0, 1.0])
-    lo1, hi1, lo2, hi2 = bd._quadratic_forbidden(A, B, C)
+    lo1, hi1, lo2, hi2 = bd._quadratic_forbidden(A, B / 2, C)  # takes half the linear term
     # g^2 - 3g + 2 < 0 on (1, 2)
     assert (lo1[0], hi1[0]) == pytest.approx((1.0, 2.0))
+    # the fast path (A > 0 everywhere) agrees
+    f_lo, f_hi, none, _ = bd._quadratic_forbidden(A[:2], B[:2] / 2, C[:2])
+    assert none is None and (f_lo[0], f_hi[0]) == pytest.approx((1.0, 2.0))
+    assert not f_lo[1] < f_hi[1]  # roots -1, -2: empty
     # roots negative: nothing
     assert np.isnan(lo1[1]) and np.isnan(lo2[1])
     # -g^2 + 3g - 2 < 0 outside (1, 2)
