@@ -19,7 +19,10 @@ inequality ``A g² + B g + C >= 0`` in the controller gain ``g``:
 The real roots of each quadratic give the forbidden magnitudes of ``L0`` (an interval
 between the roots, or one or two open-ended intervals); their union over points, pairs and
 specs, at each phase, is the bound: a set of forbidden dB intervals. The union is merged
-vectorised (sort, cumulative maximum) over frequencies × phases × points at once.
+vectorised over frequencies × phases × points at once: runs of neighbouring intervals that
+overlap are first collapsed exactly (segment minimum/maximum), then the remaining starts and
+ends are sorted independently and a block of the union ends wherever the ``i``-th smallest end
+lies below the ``(i+1)``-th smallest start.
 
 **Outline reduction.** Each closed-loop magnitude is ``exp`` of a harmonic function of the
 template's Nichols coordinate, so over a template *region* its extremes lie on the region's

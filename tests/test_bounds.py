@@ -62,13 +62,16 @@ def a_spec(draw):
         return specs.InputDisturbance(draw(st.floats(0.05, 3.0)))
     if kind == "effort":
         return specs.ControlEffort(draw(st.floats(0.05, 5.0)))
-    return specs.Tracking(draw(st.floats(1.0, 4.0)))
+    # lambda = 1 exactly is degenerate (any two distinct points violate it, and whether two
+    # points one ulp apart are "distinct" is a matter of rounding): keep away from it
+    return specs.Tracking(draw(st.floats(1.001, 4.0)))
 
 
 phase_sets = st.lists(st.sampled_from(list(bd.phase_grid(1.0))), min_size=1, max_size=6)
 
 
-@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=200, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(plant_and_templates(), a_spec(), phase_sets)
 def test_exact_bounds_agree_with_brute_force(tpl, spec, phases):
     phases = np.unique(phases)
@@ -77,7 +80,8 @@ def test_exact_bounds_agree_with_brute_force(tpl, spec, phases):
     assert disagreement_db(b, oracle, MAGS) <= MAG_STEP
 
 
-@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=200, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(plant_and_templates(), st.lists(a_spec(), min_size=2, max_size=3), phase_sets)
 def test_combined_bounds_are_the_union_of_forbidden_sets(tpl, spec_list, phases):
     phases = np.unique(phases)
@@ -269,3 +273,98 @@ def test_bad_inputs_raise_clear_errors():
         bd.combine(a, c)
     with pytest.raises(ValueError, match="one value per design frequency"):
         bd.check_loop(a, np.ones(2))
+
+
+@st.composite
+def gridded_templates(draw):
+    form = draw(st.sampled_from(["int_lag", "lag", "second_order", "delay_lag"]))
+    f, names = FORMS[form]
+    params = {}
+    for k in names:
+        lo = draw(st.floats(0.2, 3.0))
+        params[k] = (lo, lo + draw(st.floats(0.2, 3.0)))
+    if form == "delay_lag":
+        params["tau"] = (params["tau"][0] / 5, params["tau"][1] / 5)
+    nominal = {k: lo + draw(st.floats(0.0, 1.0)) * (hi - lo) for k, (lo, hi) in params.items()}
+    plant = ParametricPlant(f, params, nominal=nominal)
+    w = [draw(st.floats(0.1, 10.0))]
+    return templates(plant, w, plant.grid(draw(st.integers(3, 6))))
+
+
+@settings(max_examples=200, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(gridded_templates(), a_spec(), st.lists(st.sampled_from(list(bd.phase_grid(1.0))),
+                                               min_size=1, max_size=4))
+def test_outline_method_is_the_outline_points_plus_the_enclosed_critical_point(tpl, spec, phases):
+    """Outline bounds = brute force on the outline samples, plus exactly the (phase, gain)
+    where the outline polygon of L0·P/P0 encloses -1 (checked with matplotlib's Path)."""
+    from matplotlib.path import Path
+
+    phases = np.unique(np.r_[phases, -180.0])  # -180: -1/L0 crosses the nominal's column
+    b = bd.compute_bounds(tpl, spec, phases=phases, method="outline", on_infeasible="flag")
+    edge = TemplateSet(tpl.omega, tpl.response[:, tpl.boundary], tpl.nominal)
+    oracle = oracle_forbidden(edge, spec, phases, MAGS)
+    mine = engine_mask(b, MAGS)
+    # nothing the outline samples forbid is missed
+    missed = oracle & ~mine
+    if missed.any():
+        i, j, k = np.nonzero(missed)
+        edges = np.concatenate([b.lo[i, j], b.hi[i, j]], axis=-1)
+        assert np.all(np.nanmin(np.abs(edges - MAGS[k][:, None]), axis=1) <= MAG_STEP)
+    # every extra forbidden node has -1 inside the polygon (or within a grid step of it)
+    extra = mine & ~oracle
+    if not extra.any():
+        return
+    th = tpl.relative_phase_deg[0, tpl.boundary]
+    R = tpl.relative_mag_db[0, tpl.boundary]
+    ring = np.column_stack([th, R])
+    poly = Path(np.vstack([ring, ring[:1]]), closed=True)
+    _, j, k = np.nonzero(extra)
+    target = th.min() + np.mod(-180.0 - phases[j] - th.min(), 360.0)
+    inside = np.zeros(j.size, bool)
+    # points on the outline itself count as enclosed (the family contains them)
+    for dm in (-MAG_STEP, 0.0, MAG_STEP):
+        for dth in (-1e-6, 0.0, 1e-6):
+            inside |= poly.contains_points(np.column_stack([target + dth, -(MAGS[k] + dm)]))
+    assert inside.all()
+
+
+def test_compute_all_and_summary():
+    _, tpl = _paper_like(7)
+    ph = bd.phase_grid(10.0)
+    sp = [specs.RobustStability(1.2), specs.Sensitivity(0.3, name="disturbance")]
+    out = bd.compute_all(tpl, sp, phases=ph)
+    assert list(out) == ["stability", "disturbance", "combined"]
+    union = engine_mask(out["stability"], MAGS) | engine_mask(out["disturbance"], MAGS)
+    assert disagreement_db(out["combined"], union, MAGS) <= 1e-9
+    s = out["combined"].summary()
+    assert list(s.columns[:5]) == ["omega", "active", "feasible", "phases_bounded", "top_max_db"]
+    assert s["feasible"].all() and (s["phases_bounded"] > 0).all()
+    with pytest.raises(ValueError, match="unique"):
+        bd.compute_all(tpl, [sp[0], sp[0]], phases=ph)
+
+
+def test_nichols_plots_draw_the_bounds_templates_and_loop():
+    import control
+    import matplotlib.pyplot as plt
+
+    from qftlab import plotting
+
+    _, tpl = _paper_like(5)
+    b = bd.compute_bounds(tpl, specs.RobustStability(1.2), phases=bd.phase_grid(5.0))
+    fig, ax = plotting.nichols_grid(mag_range=(-60, 60))
+    n0 = len(ax.lines)
+    plotting.plot_bounds({"stability": b}, ax=ax)
+    drawn = [ln for ln in ax.lines[n0:]]
+    assert drawn
+    ys = np.concatenate([np.asarray(ln.get_ydata(), float) for ln in drawn])
+    edges = np.r_[b.lo.ravel(), b.hi.ravel()]
+    edges = edges[np.isfinite(edges)]
+    assert np.allclose(np.sort(ys[np.isfinite(ys)]), np.sort(edges))
+    plotting.plot_templates(tpl, ax=ax, points=True, name="family")
+    plotting.plot_loop(control.tf([10.0], [1.0, 1.0, 0.0]), ax=ax, marks=tpl.omega)
+    fig2, ax2 = plotting.plot_tracking_models(*specs.tracking_models(), settling_time=0.08,
+                                              overshoot=0.05)
+    assert len(ax2.lines) >= 2
+    plt.close(fig)
+    plt.close(fig2)
