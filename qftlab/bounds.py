@@ -588,6 +588,15 @@ def compute_bounds(
     Returns
     -------
     Bounds
+
+    Notes
+    -----
+    The outline method treats the template as the region enclosed by its sampled outline.
+    Its accuracy is set by the outline's sampling: where a bound is thin compared with the
+    spacing of neighbouring outline samples, the union of their forbidden sets can leave
+    narrow gaps that interior samples would fill (for the paper's 41 × 41 templates: a few
+    phases at 0.01 rad/s, gaps below 0.5 dB). ``method="points"`` is exact for the finite
+    sample set, at a higher cost.
     """
     if not isinstance(templates, TemplateSet):
         raise TypeError("templates must be a qftlab.templates.TemplateSet")
