@@ -36,3 +36,10 @@ def test_table_names_existing_notebooks_and_figures():
         for stem in re.findall(r"`([^`]+)`", figures_cell):
             assert (REPO_ROOT / "figures" / f"{stem}.png").is_file(), stem
             assert (REPO_ROOT / "figures" / f"{stem}.pdf").is_file(), stem
+
+
+def test_python_example_runs(capsys):
+    (example,) = re.findall(r"```python\n(.*?)\n```", README, flags=re.S)
+    exec(compile(example, "README.md", "exec"), {})
+    out = capsys.readouterr().out
+    assert "margin_db" in out and "met" in out
