@@ -113,7 +113,7 @@ def simulate(
         sol = solve_ivp(rhs, (t0, t1), np.r_[q0, qd0], method=method, t_eval=t_eval,
                         rtol=rtol, atol=atol, events=runaway, max_step=max_step)
     except ValueError as exc:
-        if "non-finite" in str(exc).lower() or "finite" in str(exc).lower():
+        if "finite" in str(exc).lower():
             raise SimulationError(f"integration produced non-finite values: {exc}") from exc
         raise
     if sol.status == 1:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import matplotlib.pyplot as plt
 import numpy as np
 
 from .style import subplots
@@ -116,5 +115,4 @@ def plot_mass_matrix_check(q2, eigenvalues, ax=None, title=None):
     ax.legend(loc="best")
     if title:
         ax.set_title(title)
-    plt.setp(ax.get_xticklabels(), rotation=0)
     return fig, ax
