@@ -48,6 +48,8 @@ import control
 import numpy as np
 import pandas as pd
 
+from . import _validate as V
+from .plant import check_frequencies
 from .specs import Spec
 from .templates import TemplateSet, wrap_phase
 
@@ -71,9 +73,11 @@ class InfeasibleSpecError(ValueError):
 
 def phase_grid(step: float = 1.0) -> np.ndarray:
     """Nominal-loop phases ``(-360, 0]`` in degrees with the given step (must divide 360)."""
-    step = float(step)
+    step = V.real(step, "step", finite=False, unit="(degrees)")
     if not (np.isfinite(step) and step > 0):
         raise ValueError(f"phase step must be positive degrees, got {step!r}")
+    if step < 1e-4:
+        raise ValueError(f"phase step must be at least 1e-4 degrees, got {step!r}")
     n = round(360.0 / step)
     if not np.isclose(n * step, 360.0):
         raise ValueError(f"phase step must divide 360 degrees, got {step!r}")
@@ -431,17 +435,28 @@ class Bounds:
         return self.omega[self.infeasible]
 
     def index(self, omega: float) -> int:
-        i = int(np.argmin(np.abs(np.log(self.omega / float(omega)))))
+        """Index of the design frequency ``omega`` (rad/s)."""
+        omega = V.real(omega, "omega", positive=True, unit="(rad/s)")
+        i = int(np.argmin(np.abs(np.log(self.omega / omega))))
         if not np.isclose(self.omega[i], omega, rtol=1e-9):
             raise ValueError(f"omega={omega} is not a design frequency of these bounds")
         return i
 
     def forbidden(self, i: int, phase_deg, mag_db) -> np.ndarray:
         """Whether ``(phase_deg, mag_db)`` (grid phases) is forbidden at frequency index i."""
-        ph = wrap_phase(np.asarray(phase_deg, float))
+        i = V.integer(i, "i")
+        if not -self.omega.size <= i < self.omega.size:
+            raise ValueError(f"i must index one of the {self.omega.size} design frequencies")
+        ph = wrap_phase(V.real_array(phase_deg, "phase_deg", what="phases in degrees"))
         j = np.argmin(np.abs(((self.phases[None, :] - ph.ravel()[:, None]) + 180) % 360 - 180), 1)
         j = j.reshape(ph.shape)
-        mag = np.asarray(mag_db, float)
+        mag = V.real_array(mag_db, "mag_db", allow_nan=True, allow_inf=True, what="dB values")
+        try:
+            np.broadcast_shapes(ph.shape, mag.shape)
+        except ValueError:
+            raise ValueError(
+                f"phase_deg and mag_db must broadcast together, got {ph.shape} and {mag.shape}"
+            ) from None
         lo, hi = self.lo[i][j], self.hi[i][j]
         return np.any((mag[..., None] > lo) & (mag[..., None] < hi), axis=-1)
 
@@ -469,6 +484,7 @@ class Bounds:
         for each requested phase, ``top_at_<phase>`` (the top finite edge there; NaN if
         nothing is forbidden at that phase).
         """
+        phases = V.real_array(phases, "phases", ndim=1, nonempty=False, what="phases in degrees")
         up = self.upper_db
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
@@ -505,6 +521,9 @@ class Bounds:
                 "forbidden_hi_db": self.hi[ii, jj, mm],
             }
         )
+        for k, v in columns.items():
+            if isinstance(v, (dict, list, tuple, set)) or np.ndim(v) != 0:
+                raise ValueError(f"column {k}={v!r} must be one constant value (a scalar)")
         for pos, (k, v) in enumerate(columns.items()):
             df.insert(pos, k, v)
         return df
@@ -512,11 +531,18 @@ class Bounds:
     @classmethod
     def from_dataframe(cls, df: pd.DataFrame, omega, phases, spec: str | None = None) -> Bounds:
         """Rebuild bounds from :meth:`to_dataframe` rows (one spec), on the given grids."""
+        V.instance(df, pd.DataFrame, "df", "a pandas DataFrame from Bounds.to_dataframe")
+        missing = {"spec", "omega", "phase_deg", "forbidden_lo_db", "forbidden_hi_db"} - set(
+            df.columns
+        )
+        if missing:
+            raise ValueError(f"df lacks the columns {sorted(missing)} of Bounds.to_dataframe")
+        w = check_frequencies(omega)
+        ph = V.real_array(phases, "phases", ndim=1, what="phases in degrees")
         if spec is not None:
+            V.string(spec, "spec")
             df = df[df["spec"] == spec]
         name = spec or (str(df["spec"].iloc[0]) if len(df) else "combined")
-        w = np.asarray(omega, float)
-        ph = np.asarray(phases, float)
         wi = np.argmin(np.abs(np.log(df["omega"].to_numpy()[:, None] / w[None, :])), axis=1)
         pj = np.argmin(np.abs(df["phase_deg"].to_numpy()[:, None] - ph[None, :]), axis=1)
         key = wi * ph.size + pj
@@ -556,8 +582,21 @@ def _handle_infeasible(b: Bounds, on_infeasible: str) -> None:
 
 
 def _check_on_infeasible(on_infeasible: str) -> None:
-    if on_infeasible not in ("raise", "warn", "flag"):
-        raise ValueError("on_infeasible must be 'raise', 'warn' or 'flag'")
+    V.choice(on_infeasible, "on_infeasible", ("raise", "warn", "flag"))
+
+
+def _check_engine_args(templates, phases, method, on_infeasible) -> None:
+    """Entry checks shared by :func:`compute_bounds` and :func:`compute_all`."""
+    if not isinstance(templates, TemplateSet):
+        raise TypeError(
+            f"templates must be a qftlab.templates.TemplateSet, got {type(templates).__name__}"
+        )
+    _check_on_infeasible(on_infeasible)
+    if phases is not None:
+        ph = V.real_array(phases, "phases", what="nominal-loop phases in degrees")
+        if ph.ndim > 1:
+            raise ValueError(f"phases must be a 1-D array of degrees, got shape {ph.shape}")
+    V.choice(method, "method", ("auto", "outline", "points"))
 
 
 def compute_bounds(
@@ -598,16 +637,10 @@ def compute_bounds(
     phases at 0.01 rad/s, gaps below 0.5 dB). ``method="points"`` is exact for the finite
     sample set, at a higher cost.
     """
-    if not isinstance(templates, TemplateSet):
-        raise TypeError("templates must be a qftlab.templates.TemplateSet")
+    _check_engine_args(templates, phases, method, on_infeasible)
     if not isinstance(spec, Spec):
-        raise TypeError("spec must be a qftlab.specs.Spec instance")
-    _check_on_infeasible(on_infeasible)
+        raise TypeError(f"spec must be a qftlab.specs.Spec instance, got {type(spec).__name__}")
     ph = phase_grid() if phases is None else np.asarray(phases, float).ravel()
-    if ph.size == 0 or not np.all(np.isfinite(ph)):
-        raise ValueError("phases must be a non-empty array of finite degrees")
-    if method not in ("auto", "outline", "points"):
-        raise ValueError("method must be 'auto', 'outline' or 'points'")
     if method == "outline" and templates.boundary is None:
         raise ValueError("method='outline' needs templates whose sampling has a boundary")
     use_outline = templates.boundary is not None and method in ("auto", "outline")
@@ -684,10 +717,16 @@ def combine(*bounds: Bounds, name: str = "combined", on_infeasible: str = "raise
 
     All bounds must share the design frequencies and the phase grid.
     """
-    if len(bounds) == 1 and isinstance(bounds[0], Sequence):
+    if len(bounds) == 1 and isinstance(bounds[0], Sequence) and not isinstance(bounds[0], str):
         bounds = tuple(bounds[0])
     if not bounds:
-        raise ValueError("combine needs at least one Bounds")
+        raise ValueError("bounds: combine needs at least one Bounds")
+    for k, b in enumerate(bounds):
+        if not isinstance(b, Bounds):
+            raise TypeError(
+                f"bounds[{k}] must be a qftlab.bounds.Bounds, got {type(b).__name__}"
+            )
+    V.string(name, "name")
     _check_on_infeasible(on_infeasible)
     ref = bounds[0]
     for b in bounds[1:]:
@@ -731,6 +770,16 @@ def compute_all(
         One entry per spec (keyed by ``spec.name``, which must be unique) plus
         ``"combined"``, the intersection.
     """
+    _check_engine_args(templates, phases, method, on_infeasible)
+    if isinstance(specs, Spec) or not isinstance(specs, Sequence) or isinstance(specs, str):
+        raise TypeError(
+            f"specs must be a list of qftlab.specs.Spec instances, got {type(specs).__name__}"
+        )
+    if not specs:
+        raise ValueError("specs must hold at least one qftlab.specs.Spec")
+    for k, s in enumerate(specs):
+        if not isinstance(s, Spec):
+            raise TypeError(f"specs[{k}] must be a qftlab.specs.Spec, got {type(s).__name__}")
     names = [s.name for s in specs]
     if len(set(names)) != len(names) or "combined" in names:
         raise ValueError(f"spec names must be unique and not 'combined', got {names}")
@@ -756,11 +805,21 @@ def _signed_distance(lo, hi, mag):
 
 
 def _loop_response(L0, omega) -> np.ndarray:
+    what = (
+        "a control.TransferFunction, a callable f(s) or complex values at the design "
+        "frequencies"
+    )
     if isinstance(L0, control.LTI):
-        return np.asarray(L0(1j * omega), dtype=complex).ravel()
-    if callable(L0):
-        return np.asarray(L0(1j * omega), dtype=complex).ravel()
-    arr = np.asarray(L0, dtype=complex).ravel()
+        if L0.ninputs != 1 or L0.noutputs != 1:
+            raise ValueError(f"L0 must be a SISO system, got {L0.noutputs}x{L0.ninputs}")
+        arr = np.asarray(L0(1j * omega))
+    elif callable(L0):
+        arr = np.asarray(L0(1j * omega))
+    else:
+        arr = V._as_array(L0, "L0", complex, what)
+    if arr.dtype == object or arr.dtype.kind not in "biufc":
+        raise TypeError(f"L0 must be {what}; its values are of type {arr.dtype}")
+    arr = arr.astype(complex).ravel()
     if arr.shape != omega.shape:
         raise ValueError(f"L0 must have one value per design frequency ({omega.size})")
     return arr
@@ -786,6 +845,18 @@ def check_loop(bounds: Bounds, L0, templates: TemplateSet | None = None) -> pd.D
         the two neighbouring grid phases (nearest grid phase where a neighbour has no
         bound); positive means the bound is met, ``inf`` that nothing is forbidden.
     """
+    if not isinstance(bounds, Bounds):
+        raise TypeError(f"bounds must be a qftlab.bounds.Bounds, got {type(bounds).__name__}")
+    if templates is not None:
+        if not isinstance(templates, TemplateSet):
+            raise TypeError(
+                f"templates must be a qftlab.templates.TemplateSet or None, "
+                f"got {type(templates).__name__}"
+            )
+        if templates.omega.shape != bounds.omega.shape or not np.allclose(
+            templates.omega, bounds.omega, rtol=1e-12
+        ):
+            raise ValueError("templates must have the design frequencies of bounds")
     w = bounds.omega
     L = _loop_response(L0, w)
     if not np.all(np.isfinite(L)) or np.any(L == 0):

@@ -68,6 +68,10 @@ def atomic_write_bytes(path: Path, payload: bytes) -> Path:
     pathlib.Path
         ``path``.
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"path must be a str or pathlib.Path, got {type(path).__name__}")
+    if not isinstance(payload, (bytes, bytearray)):
+        raise TypeError(f"payload must be bytes, got {type(payload).__name__}")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -116,7 +120,15 @@ def write_json(obj, name: str) -> Path:
 
 
 def read_csv(name: str) -> pd.DataFrame:
-    """Read ``data/name`` as a DataFrame."""
+    """Read ``data/name`` as a DataFrame.
+
+    Raises
+    ------
+    TypeError, ValueError
+        ``name`` not a bare file name.
+    FileNotFoundError
+        The file does not exist yet (its notebook has not run).
+    """
     path = data_path(name)
     if not path.is_file():
         raise FileNotFoundError(f"{path} does not exist; run the notebook that writes {name} first")
@@ -124,7 +136,15 @@ def read_csv(name: str) -> pd.DataFrame:
 
 
 def read_json(name: str) -> dict:
-    """Read ``data/name`` as JSON."""
+    """Read ``data/name`` as JSON.
+
+    Raises
+    ------
+    TypeError, ValueError
+        ``name`` not a bare file name.
+    FileNotFoundError
+        The file does not exist yet (its notebook has not run).
+    """
     path = data_path(name)
     if not path.is_file():
         raise FileNotFoundError(f"{path} does not exist; run the notebook that writes {name} first")

@@ -23,6 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from . import _validate as V
+
 __all__ = [
     "CartesianPath",
     "IDENTIFICATION_MOTIONS",
@@ -43,7 +45,7 @@ DT = 1e-3
 
 
 def _check_2col(name, arr, n):
-    arr = np.asarray(arr, dtype=float)
+    arr = V._as_array(arr, name, float, "an (N, 2) array, one column per joint")
     if arr.shape != (n, 2):
         raise ValueError(f"{name} must have shape ({n}, 2) (one column per joint), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
@@ -72,7 +74,7 @@ class Trajectory:
     name: str
 
     def __post_init__(self):
-        t = np.asarray(self.t, dtype=float)
+        t = V._as_array(self.t, "t", float, "times in s")
         if t.ndim != 1 or t.size < 2 or np.any(np.diff(t) <= 0):
             raise ValueError("t must be a strictly increasing 1-D array of at least 2 times")
         object.__setattr__(self, "t", t)
@@ -114,11 +116,33 @@ class CartesianPath:
     pdd: np.ndarray
     name: str
 
+    def __post_init__(self):
+        t = V._as_array(self.t, "t", float, "times in s")
+        if t.ndim != 1 or t.size < 2 or np.any(np.diff(t) <= 0):
+            raise ValueError("t must be a strictly increasing 1-D array of at least 2 times")
+        object.__setattr__(self, "t", t)
+        for field in ("p", "pd", "pdd"):
+            object.__setattr__(self, field, _check_2col(field, getattr(self, field), t.size))
+        V.string(self.name, "name")
+
+
+def _pair(value, name, unit, positive=False):
+    arr = V.real_array(value, name, what=f"two numbers in {unit}")
+    if arr.shape != (2,):
+        raise ValueError(f"{name} must be two numbers in {unit}, got shape {arr.shape}")
+    if positive and np.any(arr <= 0):
+        raise ValueError(f"{name} must be positive ({unit}), got {value!r}")
+    return arr
+
 
 # ----------------------------------------------------------------------------- building blocks
 def _time(duration, dt):
+    duration = V.real(duration, "duration", positive=True, unit="(s)")
+    dt = V.real(dt, "dt", positive=True, unit="(s)")
     if not duration > 0 or not dt > 0:
         raise ValueError(f"duration and dt must be positive, got {duration!r} and {dt!r}")
+    if not duration / dt <= 1e8:
+        raise ValueError(f"duration/dt gives more than 1e8 samples; use a larger dt, got {dt!r}")
     n = int(round(duration / dt))
     if n < 10:
         raise ValueError(f"duration/dt gives {n} intervals; use a smaller dt")
@@ -168,9 +192,25 @@ def joint_motion(name, duration, q_start, q_move, oscillations, dt=DT):
     -------
     Trajectory
     """
+    V.string(name, "name")
     t = _time(duration, dt)
-    if len(oscillations) != 2:
+    q_start = _pair(q_start, "q_start", "rad")
+    q_move = _pair(q_move, "q_move", "rad")
+    try:
+        n_osc = len(oscillations)
+    except TypeError:
+        n_osc = None
+    if isinstance(oscillations, (str, bytes)) or n_osc is None:
+        raise TypeError("oscillations must be two sequences of (A, n, phi), one per joint")
+    if n_osc != 2:
         raise ValueError("oscillations needs one sequence of (A, n, phi) per joint")
+    for j, osc in enumerate(oscillations):
+        arr = V.real_array(osc, f"oscillations[{j}]", nonempty=False,
+                           what="a sequence of (A, n, phi) triples")
+        if arr.size and (arr.ndim != 2 or arr.shape[1] != 3):
+            raise ValueError(
+                f"oscillations[{j}] must be (A, n, phi) triples, got shape {arr.shape}"
+            )
     s, sd, sdd = _quintic(t, duration)
     w, wd, wdd = _window(t, duration)
     q = np.empty((t.size, 2))
@@ -255,8 +295,8 @@ def ellipse_path(duration=6.0, dt=DT, center=(0.68, -0.025), semi_axes=(0.28, 0.
         Starts and ends at the rightmost point, with zero velocity and acceleration.
     """
     t = _time(duration, dt)
-    cx, cy = center
-    rx, ry = semi_axes
+    cx, cy = _pair(center, "center", "m")
+    rx, ry = _pair(semi_axes, "semi_axes", "m", positive=True)
 
     def shape(p):
         th = 2 * np.pi * p
@@ -326,6 +366,9 @@ def cartesian_to_joint(arm, path, elbow="down"):
         If a point is unreachable or the Jacobian is singular (stretched or folded arm) on
         the path.
     """
+    if not all(hasattr(arm, a) for a in ("inverse_kinematics", "l1", "l2")):
+        raise TypeError(f"arm must be a qftlab.robot.TwoLinkArm, got {type(arm).__name__}")
+    V.instance(path, CartesianPath, "path", "a CartesianPath (ellipse_path(), arbitrary_path())")
     q = arm.inverse_kinematics(path.p[:, 0], path.p[:, 1], elbow=elbow)
     q = np.unwrap(q, axis=0)
     l1, l2 = arm.l1, arm.l2
@@ -369,6 +412,14 @@ def summary_table(trajectories):
     pandas.DataFrame
         Columns ``trajectory, duration, q1_min, q1_max, q2_min, q2_max, qd1_peak, qd2_peak``.
     """
+    if isinstance(trajectories, Trajectory):
+        trajectories = [trajectories]
+    try:
+        trajectories = list(trajectories)
+    except TypeError:
+        raise TypeError("trajectories must be a sequence of Trajectory") from None
+    for k, tr in enumerate(trajectories):
+        V.instance(tr, Trajectory, f"trajectories[{k}]", "a Trajectory")
     rows = [
         (tr.name, tr.duration, tr.q[:, 0].min(), tr.q[:, 0].max(), tr.q[:, 1].min(),
          tr.q[:, 1].max(), np.abs(tr.qd[:, 0]).max(), np.abs(tr.qd[:, 1]).max())

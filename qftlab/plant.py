@@ -28,9 +28,14 @@ from dataclasses import dataclass, field
 import control
 import numpy as np
 
+from . import _validate as V
+
 __all__ = ["ParameterSamples", "ParametricPlant", "check_frequencies"]
 
 _SPACINGS = ("linear", "log")
+#: Largest sampling of a parameter box accepted (a response array of this many samples at a
+#: few frequencies already takes gigabytes).
+MAX_SAMPLES = 10**7
 
 
 def check_frequencies(omega, *, name: str = "omega", increasing: bool = False) -> np.ndarray:
@@ -52,10 +57,14 @@ def check_frequencies(omega, *, name: str = "omega", increasing: bool = False) -
 
     Raises
     ------
+    TypeError
+        Not numbers (a string, ``None``, complex values, ...).
     ValueError
         Empty, non-finite, non-positive or (with ``increasing``) not strictly increasing.
     """
-    w = np.atleast_1d(np.asarray(omega, dtype=float))
+    w = np.atleast_1d(
+        V._as_array(omega, name, float, "frequencies in rad/s (a 1-D array of positive numbers)")
+    )
     if w.ndim != 1 or w.size == 0:
         raise ValueError(f"{name} must be a non-empty 1-D array of frequencies in rad/s")
     if not np.all(np.isfinite(w)):
@@ -93,9 +102,24 @@ class ParameterSamples:
     meta: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        lengths = {np.asarray(v).shape for v in self.values.values()}
+        V.mapping(self.values, "values", "a mapping of parameter name -> 1-D array")
+        if not self.values:
+            raise ValueError("values must give at least one parameter")
+        vals = {
+            V.string(k, "values key"): V.real_array(v, f"values[{k!r}]", nonempty=False)
+            for k, v in self.values.items()
+        }
+        lengths = {v.shape for v in vals.values()}
         if len(lengths) != 1 or len(next(iter(lengths))) != 1:
             raise ValueError("values must be 1-D arrays of equal length, one per parameter")
+        object.__setattr__(self, "values", vals)
+        V.choice(self.kind, "kind", ("grid", "edges", "corners", "random", "points"))
+        if self.boundary is not None:
+            b = V.real_array(self.boundary, "boundary", ndim=1)
+            n = len(self)
+            if np.any(b != np.round(b)) or b.min() < 0 or b.max() >= n:
+                raise ValueError(f"boundary must hold sample indices in [0, {n}), got {b!r}")
+            object.__setattr__(self, "boundary", b.astype(int))
 
     def __len__(self) -> int:
         return int(next(iter(self.values.values())).size)
@@ -118,6 +142,10 @@ class ParameterSamples:
 
 
 def _check_interval(name: str, interval) -> tuple[float, float]:
+    if isinstance(interval, (str, bytes, Mapping)) or interval is None:
+        raise TypeError(
+            f"parameter {name!r}: interval must be (lo, hi) numbers, got {type(interval).__name__}"
+        )
     try:
         seq = tuple(interval)
     except TypeError:
@@ -128,7 +156,7 @@ def _check_interval(name: str, interval) -> tuple[float, float]:
         seq = (seq[0], seq[0])
     if len(seq) != 2:
         raise ValueError(f"parameter {name!r}: interval must be (lo, hi), got {interval!r}")
-    lo, hi = float(seq[0]), float(seq[1])
+    lo, hi = (V.real(x, f"parameter {name!r}: interval end", finite=False) for x in seq)
     if not (np.isfinite(lo) and np.isfinite(hi)):
         raise ValueError(f"parameter {name!r}: interval ({lo}, {hi}) is not finite")
     if lo > hi:
@@ -165,7 +193,9 @@ class ParametricPlant:
     parameters : mapping of str -> (lo, hi)
         Closed interval of each parameter. ``lo == hi`` fixes a parameter.
     nominal : mapping of str -> float, optional
-        The nominal member; default the lower end of each interval. Must lie in the box.
+        The nominal member; default the centre of the parameter box (the midpoint
+        ``(lo + hi)/2`` of each interval, as :attr:`qftlab.paper.ElementInterval.nominal`).
+        Must lie in the box.
     spacing : str or mapping of str -> str, optional
         Default sample spacing per parameter, ``"linear"`` (default) or ``"log"``.
     name : str
@@ -188,13 +218,17 @@ class ParametricPlant:
     ):
         if not callable(response):
             raise TypeError("response must be callable as response(s, **params)")
+        V.mapping(parameters, "parameters", "a mapping of parameter name -> (lo, hi)")
         if not parameters:
             raise ValueError("parameters must name at least one parameter interval")
         self.response = response
-        self.name = str(name)
-        self.parameters = {str(k): _check_interval(k, v) for k, v in parameters.items()}
+        self.name = V.string(name, "name", empty=True)
+        self.parameters = {
+            V.string(k, "parameter name"): _check_interval(k, v) for k, v in parameters.items()
+        }
         if isinstance(spacing, str):
             spacing = dict.fromkeys(self.parameters, spacing)
+        V.mapping(spacing, "spacing", "'linear', 'log' or a mapping of parameter -> spacing")
         self.spacing = {k: spacing.get(k, "linear") for k in self.parameters}
         for k, sp in self.spacing.items():
             if sp not in _SPACINGS:
@@ -203,7 +237,8 @@ class ParametricPlant:
         if unknown:
             raise ValueError(f"spacing names unknown parameters {sorted(unknown)}")
         if nominal is None:
-            nominal = {k: lo for k, (lo, _) in self.parameters.items()}
+            nominal = {k: 0.5 * (lo + hi) for k, (lo, hi) in self.parameters.items()}
+        V.mapping(nominal, "nominal", "a mapping of parameter name -> value")
         missing = set(self.parameters) - set(nominal)
         extra = set(nominal) - set(self.parameters)
         if missing or extra:
@@ -213,7 +248,7 @@ class ParametricPlant:
             )
         nom = {}
         for k, (lo, hi) in self.parameters.items():
-            v = float(nominal[k])
+            v = V.real(nominal[k], f"nominal[{k!r}]", finite=False)
             if not np.isfinite(v):
                 raise ValueError(f"parameter {k!r}: nominal value {v} is not finite")
             if not lo <= v <= hi:
@@ -231,19 +266,23 @@ class ParametricPlant:
         element : qftlab.paper.ElementInterval
             Gives ``name``, ``a = (lo, hi)`` in rad/(N·m·s²) and ``b = (lo, hi)`` in rad/s.
         nominal : mapping, optional
-            Nominal ``{"a": ..., "b": ...}``; default the lower ends.
+            Nominal ``{"a": ..., "b": ...}``; default the centre of the box,
+            ``element.nominal`` (the same default as :class:`ParametricPlant`).
         **kw
             Passed to the constructor; ``spacing`` defaults to linear in ``a`` and
             logarithmic in ``b`` (the pole spans three decades, and a linear grid would put
             almost every sample where the phase hardly changes).
         """
+        from .paper import ElementInterval
+
+        V.instance(element, ElementInterval, "element", "a qftlab.paper.ElementInterval")
         log_b = element.b[0] > 0 or element.b[1] < 0
         kw.setdefault("spacing", {"a": "linear", "b": "log" if log_b else "linear"})
         kw.setdefault("name", element.name)
         return cls(
             lambda s, a, b: a / (s * (s + b)),
             {"a": element.a, "b": element.b},
-            nominal=nominal,
+            nominal=element.nominal if nominal is None else nominal,
             **kw,
         )
 
@@ -271,6 +310,8 @@ class ParametricPlant:
         coefficients (cached); the frequency response itself is evaluated by a vectorised
         Horner scheme over (frequencies × samples).
         """
+        V.callable_arg(builder, "builder", "builder(**params) -> control.TransferFunction")
+        V.mapping(parameters, "parameters", "a mapping of parameter name -> (lo, hi)")
         sig = inspect.signature(builder)
         names = list(parameters)
         try:
@@ -351,14 +392,20 @@ class ParametricPlant:
             unknown = set(n) - set(self.parameters)
             if unknown:
                 raise ValueError(f"n names unknown parameters {sorted(unknown)}")
-            counts = {k: int(n.get(k, 1 if k not in self.uncertain else 11)) for k in self.names}
+            counts = {
+                k: V.integer(n.get(k, 1 if k not in self.uncertain else 11), f"n[{k!r}]")
+                for k in self.names
+            }
         else:
-            counts = {k: (int(n) if k in self.uncertain else 1) for k in self.names}
+            n = V.integer(n, "n")
+            counts = {k: (n if k in self.uncertain else 1) for k in self.names}
         for k, c in counts.items():
             if c < 1:
                 raise ValueError(f"parameter {k!r}: number of samples must be >= 1, got {c}")
             if k in self.uncertain and c < 2:
                 raise ValueError(f"parameter {k!r}: an uncertain parameter needs n >= 2 samples")
+        if float(np.prod([float(c) for c in counts.values()])) > MAX_SAMPLES:
+            raise ValueError(f"n gives more than {MAX_SAMPLES} grid samples; use a smaller n")
         return counts
 
     def _spacings(self, spacing) -> dict[str, str]:
@@ -366,18 +413,26 @@ class ParametricPlant:
             return dict(self.spacing)
         if isinstance(spacing, str):
             spacing = dict.fromkeys(self.names, spacing)
+        V.mapping(spacing, "spacing", "'linear', 'log' or a mapping of parameter -> spacing")
+        unknown = set(spacing) - set(self.names)
+        if unknown:
+            raise ValueError(f"spacing names unknown parameters {sorted(unknown)}")
         out = {k: spacing.get(k, self.spacing[k]) for k in self.names}
         for k, sp in out.items():
-            if sp not in _SPACINGS:
-                raise ValueError(f"parameter {k!r}: spacing must be 'linear' or 'log', got {sp!r}")
+            V.choice(sp, f"parameter {k!r}: spacing", _SPACINGS)
         return out
 
     def axis(self, name: str, n: int, spacing: str | None = None) -> np.ndarray:
         """``n`` values of one parameter across its interval."""
+        V.string(name, "name")
         if name not in self.parameters:
             raise ValueError(f"unknown parameter {name!r}; the plant has {list(self.names)}")
         lo, hi = self.parameters[name]
-        return _spaced(name, lo, hi, int(n), spacing or self.spacing[name])
+        sp = self._spacings(None if spacing is None else {name: spacing})[name]
+        n = V.integer(n, "n")
+        if n > MAX_SAMPLES:
+            raise ValueError(f"n must be at most {MAX_SAMPLES} samples, got {n}")
+        return _spaced(name, lo, hi, n, sp)
 
     def grid(self, n: int | Mapping[str, int] = 11, spacing=None) -> ParameterSamples:
         """Tensor grid of the parameter box.
@@ -421,8 +476,11 @@ class ParametricPlant:
         """
         sp = self._spacings(spacing)
         unc = self.uncertain
-        if int(n) < 2:
+        n = V.integer(n, "n")
+        if n < 2:
             raise ValueError(f"n must be >= 2 samples per edge, got {n}")
+        if n > MAX_SAMPLES:
+            raise ValueError(f"n must be at most {MAX_SAMPLES} samples per edge, got {n}")
         if not unc:
             return self.points({k: [v[0]] for k, v in self.parameters.items()})
         if len(unc) == 2:
@@ -454,8 +512,10 @@ class ParametricPlant:
 
     def random(self, n: int = 200, seed: int = 0, spacing=None) -> ParameterSamples:
         """``n`` seeded random points, uniform (or log-uniform where spacing is ``"log"``)."""
-        if int(n) < 1:
-            raise ValueError(f"n must be >= 1, got {n}")
+        n = V.integer(n, "n", minimum=1)
+        if n > MAX_SAMPLES:
+            raise ValueError(f"n must be at most {MAX_SAMPLES} samples, got {n}")
+        seed = V.integer(seed, "seed", minimum=0)
         rng = np.random.default_rng(seed)
         sp = self._spacings(spacing)
         values = {}
@@ -480,12 +540,20 @@ class ParametricPlant:
         boundary : sequence of int, optional
             Indices of the points that trace the box boundary in order (for outlines).
         """
+        V.mapping(values, "values", "a mapping of parameter name -> sequence of values")
         missing = set(self.names) - set(values)
         if missing:
             raise ValueError(f"points must give every parameter; missing {sorted(missing)}")
+        unknown = set(values) - set(self.names)
+        if unknown:
+            raise ValueError(f"values names unknown parameters {sorted(unknown)}")
         vals = {}
         for k in self.names:
-            v = np.atleast_1d(np.asarray(values[k], dtype=float))
+            v = np.atleast_1d(
+                V.real_array(values[k], f"values[{k!r}]", allow_nan=True, nonempty=False)
+            )
+            if v.ndim != 1:
+                raise ValueError(f"values[{k!r}] must be 1-D, got shape {v.shape}")
             lo, hi = self.parameters[k]
             if not np.all(np.isfinite(v)):
                 raise ValueError(f"parameter {k!r}: sample values must be finite")
@@ -493,7 +561,9 @@ class ParametricPlant:
             if np.any(v < lo - tol) or np.any(v > hi + tol):
                 raise ValueError(f"parameter {k!r}: sample values outside [{lo}, {hi}]")
             vals[k] = v
-        b = None if boundary is None else np.asarray(boundary, dtype=int)
+        if len({v.size for v in vals.values()}) != 1:
+            raise ValueError("values must give the same number of points for every parameter")
+        b = None if boundary is None else V.real_array(boundary, "boundary", ndim=1)
         return ParameterSamples(vals, "points", b)
 
     # ------------------------------------------------------------------ responses
@@ -501,9 +571,17 @@ class ParametricPlant:
         s = 1j * omega[:, None]
         params = {k: np.asarray(values[k], dtype=float)[None, :] for k in self.names}
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            out = np.asarray(self.response(s, **params), dtype=complex)
+            out = np.asarray(self.response(s, **params))
+        if out.dtype.kind not in "biufc":
+            raise TypeError(f"response must return complex numbers, got an array of {out.dtype}")
         n = next(iter(params.values())).shape[1]
-        return np.broadcast_to(out, (omega.size, n)).copy()
+        try:
+            return np.broadcast_to(out.astype(complex), (omega.size, n)).copy()
+        except ValueError:
+            raise ValueError(
+                f"response returned shape {out.shape}; it must broadcast s (n_omega, 1) against "
+                f"the parameters (1, n_samples) to ({omega.size}, {n})"
+            ) from None
 
     def freqresp(self, omega, samples: ParameterSamples | None = None) -> np.ndarray:
         """Frequency response of the family.
@@ -529,6 +607,7 @@ class ParametricPlant:
         w = check_frequencies(omega)
         if samples is None:
             samples = self.grid()
+        _check_samples(samples)
         if set(samples.names) != set(self.names):
             raise ValueError(
                 f"samples have parameters {sorted(samples.names)}, the plant {sorted(self.names)}"
@@ -554,6 +633,15 @@ class ParametricPlant:
 
     def with_nominal(self, nominal: Mapping[str, float]) -> ParametricPlant:
         """The same family with another nominal member."""
+        V.mapping(nominal, "nominal", "a mapping of parameter name -> value")
         return ParametricPlant(
             self.response, self.parameters, nominal=nominal, spacing=self.spacing, name=self.name
+        )
+
+
+def _check_samples(samples, name: str = "samples") -> None:
+    if not isinstance(samples, ParameterSamples):
+        raise TypeError(
+            f"{name} must be ParameterSamples (e.g. plant.grid(41), plant.edges(21)), "
+            f"got {type(samples).__name__}"
         )

@@ -15,11 +15,15 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from . import _validate as V
+
 __all__ = ["TwoLinkArm"]
 
 
 def _joint_array(x, name: str) -> np.ndarray:
-    arr = np.asarray(x, dtype=float)
+    if type(x) is not np.ndarray or x.dtype != np.float64:
+        x = V._as_array(x, name, float, "joint values (last axis of length 2)")
+    arr = x
     if arr.ndim == 0 or arr.shape[-1] != 2:
         raise ValueError(
             f"{name} must have a last axis of length 2 (joint 1, joint 2), got shape {arr.shape}"
@@ -27,6 +31,18 @@ def _joint_array(x, name: str) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} contains non-finite values; pass finite numbers")
     return arr
+
+
+def _joint_arrays(**arrays) -> list[np.ndarray]:
+    """Checked joint arrays whose leading shapes broadcast together (error names them)."""
+    out = [_joint_array(v, k) for k, v in arrays.items()]
+    try:
+        np.broadcast_shapes(*(a.shape for a in out))
+    except ValueError:
+        shapes = ", ".join(f"{k} {a.shape}" for k, a in zip(arrays, out, strict=True))
+        names = ", ".join(arrays)
+        raise ValueError(f"{names} must have broadcastable shapes, got {shapes}") from None
+    return out
 
 
 @dataclass(frozen=True)
@@ -51,6 +67,8 @@ class TwoLinkArm:
     _coef: dict = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
+        for name in ("m1", "m2", "l1", "l2", "g"):
+            V.real(getattr(self, name), name, finite=False)
         for name in ("m1", "m2", "l1", "l2"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
@@ -58,7 +76,17 @@ class TwoLinkArm:
         if not (np.isfinite(self.g) and self.g >= 0):
             raise ValueError(f"g must be a non-negative finite number, got {self.g!r}")
         # the eq. 8 coefficients, derived once: the dynamics are evaluated in ODE hot loops
-        object.__setattr__(self, "_coef", self._derive_coefficients())
+        try:
+            coef = self._derive_coefficients()
+        except OverflowError:
+            coef = {"overflow": np.inf}
+        if not all(np.isfinite(v) for v in coef.values()):
+            raise ValueError(
+                "m1, m2, l1, l2 and g give non-finite dynamics coefficients; give physical "
+                f"values (got m1={self.m1!r}, m2={self.m2!r}, l1={self.l1!r}, l2={self.l2!r}, "
+                f"g={self.g!r})"
+            )
+        object.__setattr__(self, "_coef", coef)
 
     # -- model-error studies -------------------------------------------------------------
     def scaled(self, factor: float, params=("m1", "m2", "l1", "l2")) -> TwoLinkArm:
@@ -71,12 +99,22 @@ class TwoLinkArm:
         params : sequence of str
             Which of ``m1, m2, l1, l2, g`` to scale; default masses and lengths.
         """
+        factor = V.real(factor, "factor", finite=False)
         if not (np.isfinite(factor) and factor > 0):
             raise ValueError(f"factor must be a positive finite number, got {factor!r}")
+        if isinstance(params, str) or not isinstance(params, (list, tuple, set, frozenset)) or (
+            not all(isinstance(p, str) for p in params)
+        ):
+            raise TypeError(
+                f"params must be a sequence of names such as ('m1', 'm2'), got {params!r}"
+            )
         unknown = set(params) - {"m1", "m2", "l1", "l2", "g"}
         if unknown:
             raise ValueError(f"params may name only m1, m2, l1, l2, g; unknown: {sorted(unknown)}")
-        return replace(self, **{p: getattr(self, p) * factor for p in params})
+        try:
+            return replace(self, **{p: getattr(self, p) * factor for p in params})
+        except ValueError as exc:
+            raise ValueError(f"factor {factor:g} gives an invalid arm: {exc}") from None
 
     # -- coefficients of eq. 8 ---------------------------------------------------------------
     def coefficients(self) -> dict[str, float]:
@@ -119,8 +157,7 @@ class TwoLinkArm:
 
         The Christoffel-symbol choice, so that dM/dt − 2C is skew-symmetric.
         """
-        q = _joint_array(q, "q")
-        qd = _joint_array(qd, "qd")
+        q, qd = _joint_arrays(q=q, qd=qd)
         h = 0.5 * self.m2 * self.l1 * self.l2 * np.sin(q[..., 1])
         h = np.broadcast_to(h, np.broadcast_shapes(q.shape, qd.shape)[:-1])
         w1, w2 = qd[..., 0], qd[..., 1]
@@ -131,8 +168,7 @@ class TwoLinkArm:
 
     def mass_matrix_rate(self, q, qd) -> np.ndarray:
         """Time derivative dM/dt along the motion, shape ``(..., 2, 2)``, kg·m²/s."""
-        q = _joint_array(q, "q")
-        qd = _joint_array(qd, "qd")
+        q, qd = _joint_arrays(q=q, qd=qd)
         k = -self.m2 * self.l1 * self.l2 * np.sin(q[..., 1]) * qd[..., 1]
         zero = np.zeros_like(k)
         return np.stack([np.stack([k, k / 2], -1), np.stack([k / 2, zero], -1)], -2)
@@ -162,9 +198,7 @@ class TwoLinkArm:
 
     def inverse_dynamics(self, q, qd, qdd) -> np.ndarray:
         """Joint torques tau = M q'' + C q' + G, shape ``(..., 2)``, N·m."""
-        q = _joint_array(q, "q")
-        qd = _joint_array(qd, "qd")
-        qdd = _joint_array(qdd, "qdd")
+        q, qd, qdd = _joint_arrays(q=q, qd=qd, qdd=qdd)
         m11, m12, m22, b1, b2 = self._terms(q, qd)
         a1, a2 = qdd[..., 0], qdd[..., 1]
         return np.stack([m11 * a1 + m12 * a2 + b1, m12 * a1 + m22 * a2 + b2], -1)
@@ -174,15 +208,19 @@ class TwoLinkArm:
         q = _joint_array(q, "q")
         qd = _joint_array(qd, "qd")
         tau = _joint_array(tau, "tau")
-        m11, m12, m22, b1, b2 = self._terms(q, qd)
-        r1, r2 = tau[..., 0] - b1, tau[..., 1] - b2
-        det = m11 * m22 - m12 * m12
-        return np.stack([(m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det], -1)
+        try:  # no shape check up front: this runs in the ODE right-hand side
+            m11, m12, m22, b1, b2 = self._terms(q, qd)
+            r1, r2 = tau[..., 0] - b1, tau[..., 1] - b2
+            det = m11 * m22 - m12 * m12
+            return np.stack([(m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det], -1)
+        except ValueError:
+            _joint_arrays(q=q, qd=qd, tau=tau)  # names the mismatched shapes
+            raise
 
     # -- energy ------------------------------------------------------------------------------
     def kinetic_energy(self, q, qd) -> np.ndarray:
         """Kinetic energy ½ q'ᵀ M q', J."""
-        qd = _joint_array(qd, "qd")
+        q, qd = _joint_arrays(q=q, qd=qd)
         return 0.5 * np.einsum("...i,...ij,...j->...", qd, self.mass_matrix(q), qd)
 
     def potential_energy(self, q) -> np.ndarray:
@@ -221,9 +259,15 @@ class TwoLinkArm:
         ValueError
             If a point lies outside the annulus |l1 − l2| <= r <= l1 + l2.
         """
-        if elbow not in ("down", "up"):
-            raise ValueError(f"elbow must be 'down' or 'up', got {elbow!r}")
-        x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+        V.choice(elbow, "elbow", ("down", "up"))
+        x = V._as_array(x, "x", float, "tip x positions in m")
+        y = V._as_array(y, "y", float, "tip y positions in m")
+        try:
+            x, y = np.broadcast_arrays(x, y)
+        except ValueError:
+            raise ValueError(
+                f"x and y must broadcast together, got shapes {x.shape} and {y.shape}"
+            ) from None
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
             raise ValueError("x and y must be finite")
         l1, l2 = self.l1, self.l2

@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 from scipy.integrate import solve_ivp
 
+from . import _validate as V
 from .robot import TwoLinkArm
 
 __all__ = ["SimulationError", "simulate", "zero_torque"]
@@ -80,22 +81,40 @@ def simulate(
         raise TypeError(f"arm must be a TwoLinkArm, got {type(arm).__name__}")
     if not callable(torque_law):
         raise TypeError("torque_law must be callable as torque_law(t, q, qd) -> tau")
-    t0, t1 = (float(v) for v in t_span)
+    span = V.real_array(t_span, "t_span", what="(start, end) times in s", allow_nan=True,
+                        allow_inf=True)
+    if span.shape != (2,):
+        raise ValueError(f"t_span must be (start, end) in s, got shape {span.shape}")
+    t0, t1 = (float(v) for v in span)
     if not (np.isfinite(t0) and np.isfinite(t1) and t1 > t0):
         raise ValueError(f"t_span must be (start, end) with end > start, got {t_span!r}")
-    q0 = np.asarray(q0, dtype=float).reshape(-1)
-    qd0 = np.asarray(qd0, dtype=float).reshape(-1)
+    q0 = V.real_array(q0, "q0", what="two joint angles in rad", allow_nan=True,
+                      allow_inf=True, nonempty=False).reshape(-1)
+    qd0 = V.real_array(qd0, "qd0", what="two joint rates in rad/s", allow_nan=True,
+                       allow_inf=True, nonempty=False).reshape(-1)
     if q0.shape != (2,) or qd0.shape != (2,) or not np.all(np.isfinite(np.r_[q0, qd0])):
         raise ValueError("q0 and qd0 must be two finite numbers each (joint 1, joint 2)")
+    V.string(method, "method")
+    rtol = V.real(rtol, "rtol", positive=True)
+    atol = V.real(atol, "atol", positive=True)
+    max_speed = V.real(max_speed, "max_speed", positive=True, unit="(rad/s)")
+    max_step = V.real(max_step, "max_step", positive=True, allow_inf=True, unit="(s)")
     if t_eval is None:
+        if (t1 - t0) / 1e-3 > 1e7:
+            raise ValueError(
+                f"t_span {t_span!r} gives more than 1e7 output samples at 1 ms; give t_eval"
+            )
         n = int(round((t1 - t0) / 1e-3)) + 1
         t_eval = np.linspace(t0, t1, n)
-    t_eval = np.asarray(t_eval, dtype=float)
+    t_eval = V.real_array(t_eval, "t_eval", what="output times in s")
     if t_eval.ndim != 1 or np.any(np.diff(t_eval) <= 0) or t_eval[0] < t0 or t_eval[-1] > t1:
         raise ValueError("t_eval must be strictly increasing times inside t_span")
 
     def torque(t, q, qd):
-        tau = np.asarray(torque_law(t, q, qd), dtype=float).reshape(-1)
+        tau = np.asarray(torque_law(t, q, qd))
+        if tau.dtype.kind not in "biuf":
+            raise TypeError(f"torque_law must return two real torques, got {tau.dtype} values")
+        tau = tau.astype(float).reshape(-1)
         if tau.shape != (2,):
             raise ValueError(f"torque_law must return two torques, got shape {tau.shape}")
         return tau
@@ -115,6 +134,8 @@ def simulate(
     except ValueError as exc:
         if "finite" in str(exc).lower():
             raise SimulationError(f"integration produced non-finite values: {exc}") from exc
+        if "method" in str(exc).lower():
+            raise ValueError(f"method: {exc}") from None
         raise
     if sol.status == 1:
         raise SimulationError(

@@ -27,6 +27,7 @@ import control
 import numpy as np
 import scipy.optimize
 
+from . import _validate as V
 from .plant import check_frequencies
 
 __all__ = [
@@ -59,11 +60,23 @@ class Limit:
     tf: control.TransferFunction | None = None
     func: Callable | None = None
 
+    def __post_init__(self):
+        V.choice(self.kind, "kind", ("constant", "table", "tf", "function"))
+        need = {"constant": "value", "table": "values", "tf": "tf", "function": "func"}[self.kind]
+        if getattr(self, need) is None or (self.kind == "table" and self.omega is None):
+            raise ValueError(
+                f"a {self.kind!r} limit needs {need}; build it with Limit.constant, "
+                "Limit.table, Limit.transfer_function or Limit.function"
+            )
+
     @classmethod
     def constant(cls, value: float) -> Limit:
-        v = float(value)
+        """Limit ``W(w) = value`` (absolute, > 0) at every frequency."""
+        v = V.real(value, "value (the constant limit)", finite=False)
         if not np.isfinite(v) or v <= 0:
-            raise ValueError(f"limit must be a positive finite number, got {value!r}")
+            raise ValueError(
+                f"value (the constant limit) must be a positive finite number, got {value!r}"
+            )
         return cls("constant", value=v)
 
     @classmethod
@@ -74,7 +87,8 @@ class Limit:
         coordinates; outside the table's range it is undefined (``ValueError``).
         """
         w = check_frequencies(omega, name="limit table omega", increasing=True)
-        v = np.asarray(values, dtype=float).ravel()
+        v = V.real_array(values, "values (limit table)", allow_nan=True, allow_inf=True,
+                         nonempty=False).ravel()
         if v.shape != w.shape:
             raise ValueError(f"limit table has {w.size} frequencies but {v.size} values")
         if np.any(np.isinf(v)):
@@ -89,14 +103,14 @@ class Limit:
     def transfer_function(cls, tf: control.TransferFunction) -> Limit:
         """Limit ``|W(jw)|`` of a SISO transfer function (checked > 0 when evaluated)."""
         if not isinstance(tf, control.TransferFunction) or tf.ninputs != 1 or tf.noutputs != 1:
-            raise TypeError("transfer_function limit needs a SISO control.TransferFunction")
+            raise TypeError("tf (transfer_function limit) must be a SISO control.TransferFunction")
         return cls("tf", tf=tf)
 
     @classmethod
     def function(cls, func: Callable) -> Limit:
         """Limit given by ``func(omega) -> positive array`` (rad/s in, absolute out)."""
         if not callable(func):
-            raise TypeError("function limit needs a callable func(omega)")
+            raise TypeError(f"func must be a callable func(omega), got {type(func).__name__}")
         return cls("function", func=func)
 
     @classmethod
@@ -104,11 +118,15 @@ class Limit:
         """Accept a Limit, a number, a TransferFunction or a callable."""
         if isinstance(limit, Limit):
             return limit
+        if isinstance(limit, np.ndarray) and limit.ndim == 0:
+            limit = limit[()]
         if isinstance(limit, control.TransferFunction):
             return cls.transfer_function(limit)
         if callable(limit):
             return cls.function(limit)
-        if np.ndim(limit) == 0:
+        if isinstance(limit, (int, float, np.integer, np.floating)) and not isinstance(
+            limit, (bool, np.bool_)
+        ):
             return cls.constant(limit)
         raise TypeError(
             "limit must be a number, Limit, control.TransferFunction or callable; "
@@ -124,8 +142,8 @@ class Limit:
             tol = 1e-9
             if np.any(lw < tw[0] - tol) or np.any(lw > tw[-1] + tol):
                 raise ValueError(
-                    f"limit table covers {self.omega[0]:g}..{self.omega[-1]:g} rad/s; "
-                    "it cannot be evaluated outside that range"
+                    f"omega lies outside the limit table, which covers "
+                    f"{self.omega[0]:g}..{self.omega[-1]:g} rad/s; it cannot be evaluated there"
                 )
             match = np.abs(lw[:, None] - tw[None, :]) <= tol
             if tw.size == 1:
@@ -141,8 +159,15 @@ class Limit:
         elif self.kind == "tf":
             out = np.abs(np.asarray(self.tf(1j * w), dtype=complex)).ravel()
         else:
-            out = np.asarray(self.func(w), dtype=float)
-            out = np.broadcast_to(out, w.shape).astype(float)
+            out = V._as_array(self.func(w), "func (the limit function's output)", float,
+                              "positive magnitudes, one per frequency")
+            try:
+                out = np.broadcast_to(out, w.shape).astype(float)
+            except ValueError:
+                raise ValueError(
+                    f"func (the limit function) returned shape {out.shape} for {w.size} "
+                    "frequencies; return one value per frequency"
+                ) from None
         if np.any(np.isinf(out)):
             raise ValueError("limit is infinite at some frequency")
         finite = out[np.isfinite(out)]
@@ -175,6 +200,29 @@ def _check_critical(L: np.ndarray) -> None:
         )
 
 
+def _check_broadcast(**arrays) -> None:
+    try:
+        np.broadcast_shapes(*(a.shape for a in arrays.values()))
+    except ValueError:
+        shapes = ", ".join(f"{k} {a.shape}" for k, a in arrays.items())
+        raise ValueError(f"{', '.join(arrays)} must have matching shapes, got {shapes}") from None
+
+
+def _check_loops(w, L, P):
+    """``L`` (and ``P``) as ``(n_omega, n_members)`` complex arrays, one row per frequency."""
+    L = np.atleast_2d(V.complex_array(L, "L"))
+    if L.ndim != 2 or L.shape[0] != w.size:
+        raise ValueError(
+            f"L must have shape (n_omega, n_members) with one row per frequency of omega "
+            f"({w.size}), got {L.shape}"
+        )
+    if P is not None:
+        P = np.atleast_2d(V.complex_array(P, "P"))
+        if P.shape != L.shape:
+            raise ValueError(f"P must have the shape of L {L.shape}, got {P.shape}")
+    return L, P
+
+
 @dataclass(frozen=True)
 class Spec:
     """Base class of a closed-loop magnitude specification.
@@ -202,6 +250,7 @@ class Spec:
         object.__setattr__(self, "limit", Limit.coerce(self.limit))
         if self.omega is not None:
             object.__setattr__(self, "omega", check_frequencies(self.omega, name="spec omega"))
+        V.string(self.name, "name", empty=True)
         if not self.name:
             object.__setattr__(self, "name", self.kind)
 
@@ -229,7 +278,8 @@ class Spec:
         """
         w = check_frequencies(omega)
         lim = self.limit(w)
-        val = self.evaluate(np.atleast_2d(L), None if P is None else np.atleast_2d(P), G)
+        L, P = _check_loops(w, L, P)
+        val = self.evaluate(L, P, G)
         worst = val.max(axis=1)
         return ~self.active(w) | (worst <= lim * (1 + 1e-12))
 
@@ -248,7 +298,7 @@ class RobustStability(Spec):
     numerator = "loop"
 
     def closed_loop(self, L, P=None, G=None):
-        L = np.asarray(L, dtype=complex)
+        L = V.complex_array(L, "L", nonempty=False)
         _check_critical(L)
         return L / (1.0 + L)
 
@@ -261,7 +311,7 @@ class Sensitivity(Spec):
     numerator = "one"
 
     def closed_loop(self, L, P=None, G=None):
-        L = np.asarray(L, dtype=complex)
+        L = V.complex_array(L, "L", nonempty=False)
         _check_critical(L)
         return 1.0 / (1.0 + L)
 
@@ -280,9 +330,11 @@ class InputDisturbance(Spec):
     def closed_loop(self, L, P=None, G=None):
         if P is None:
             raise ValueError("InputDisturbance.closed_loop needs the plant responses P")
-        L = np.asarray(L, dtype=complex)
+        L = V.complex_array(L, "L", nonempty=False)
         _check_critical(L)
-        return np.asarray(P, dtype=complex) / (1.0 + L)
+        P = V.complex_array(P, "P", nonempty=False)
+        _check_broadcast(L=L, P=P)
+        return P / (1.0 + L)
 
 
 @dataclass(frozen=True)
@@ -295,11 +347,12 @@ class ControlEffort(Spec):
     def closed_loop(self, L, P=None, G=None):
         if G is None:
             raise ValueError("ControlEffort.closed_loop needs the controller response G")
-        L = np.asarray(L, dtype=complex)
+        L = V.complex_array(L, "L", nonempty=False)
         _check_critical(L)
-        G = np.asarray(G, dtype=complex)
+        G = V.complex_array(G, "G", nonempty=False)
         if G.ndim == 1 and L.ndim == 2:
             G = G[:, None]
+        _check_broadcast(L=L, G=G)
         return G / (1.0 + L)
 
 
@@ -320,8 +373,11 @@ class Tracking(Spec):
     @classmethod
     def from_models(cls, upper, lower, omega=None, name="tracking") -> Tracking:
         for label, tf in (("upper", upper), ("lower", lower)):
-            if not isinstance(tf, control.TransferFunction) or tf.ninputs != 1:
+            if not isinstance(tf, control.TransferFunction) or tf.ninputs != 1 or (
+                tf.noutputs != 1
+            ):
                 raise TypeError(f"{label} tracking model must be a SISO control.TransferFunction")
+        V.string(name, "name")
 
         def ratio(w):
             u = np.abs(np.asarray(upper(1j * w), dtype=complex)).ravel()
@@ -333,7 +389,7 @@ class Tracking(Spec):
         return cls(Limit.function(ratio), omega=omega, name=name, upper=upper, lower=lower)
 
     def closed_loop(self, L, P=None, G=None):
-        L = np.asarray(L, dtype=complex)
+        L = V.complex_array(L, "L", nonempty=False)
         _check_critical(L)
         return L / (1.0 + L)
 
@@ -344,6 +400,7 @@ class Tracking(Spec):
 
     def holds(self, omega, L, P=None, G=None) -> np.ndarray:
         w = check_frequencies(omega)
+        L, _ = _check_loops(w, L, None)
         return ~self.active(w) | (self.evaluate(L) <= self.limit(w) * (1 + 1e-12))
 
     def describe(self) -> dict:
@@ -409,15 +466,18 @@ def tracking_model_parameters(
         ``zeta_2nd`` and ``omega_n_2nd`` for reference; the achieved overshoot and
         settling times.
     """
-    mp = float(overshoot)
-    ts = float(settling_time)
+    mp = V.real(overshoot, "overshoot", finite=False)
+    ts = V.real(settling_time, "settling_time", finite=False, unit="(s)")
+    zero_factor = V.real(zero_factor, "zero_factor", finite=False)
+    pole_factor = V.real(pole_factor, "pole_factor", finite=False)
+    band = V.real(band, "band", finite=False)
     if not 0 < mp < 1:
         raise ValueError(f"overshoot must be a fraction in (0, 1), got {overshoot!r}")
     if not (np.isfinite(ts) and ts > 0):
         raise ValueError(f"settling_time must be positive seconds, got {settling_time!r}")
-    if not zero_factor > 0:
-        raise ValueError("zero_factor must be positive")
-    if not pole_factor > 1:
+    if not (np.isfinite(zero_factor) and 0 < zero_factor <= 1e6):
+        raise ValueError(f"zero_factor must be a positive number up to 1e6, got {zero_factor!r}")
+    if not (np.isfinite(pole_factor) and 1 < pole_factor <= 1e6):
         raise ValueError("pole_factor must be > 1 (the extra pole is faster than the double pole)")
     if not 0 < band < 1:
         raise ValueError("band must be a fraction in (0, 1), e.g. 0.02 for the 2 % criterion")
@@ -427,14 +487,40 @@ def tracking_model_parameters(
 
     # Tu normalised to omega_n = 1: (s/c + 1)/(s^2 + 2 zeta s + 1). The zero raises the
     # overshoot, so zeta is re-solved to keep exactly the specified overshoot.
-    zeta = scipy.optimize.brentq(lambda z: _tu_overshoot(z, c) - mp, 0.05, 0.999, xtol=1e-12)
-    ts_norm = _tu_settling(zeta, c, band)
+    try:
+        zeta = scipy.optimize.brentq(
+            lambda z: _tu_overshoot(z, c) - mp, 0.05, 0.999, xtol=1e-12
+        )
+    except ValueError:
+        raise ValueError(
+            f"overshoot {mp:g} cannot be reached by Tu with zero_factor {c:g} (damping 0.05 to "
+            "0.999); give a larger zero_factor or another overshoot"
+        ) from None
+    try:
+        ts_norm = _tu_settling(zeta, c, band)
+    except (ValueError, IndexError):
+        raise ValueError(
+            f"band {band:g}: Tu's step never leaves that band; give a smaller band"
+        ) from None
     wn = ts_norm / ts  # time scaling: settling time scales as 1/omega_n
 
     # Tl normalised to p = 1: 1/((s+1)^2 (s/d + 1)), monotone step; enters the band at ts.
     d = float(pole_factor)
-    tau = scipy.optimize.brentq(lambda x: _tl_step(x, d) - (1.0 - band), 1e-6, 100.0, xtol=1e-12)
+    try:
+        tau = scipy.optimize.brentq(
+            lambda x: _tl_step(x, d) - (1.0 - band), 1e-6, 100.0, xtol=1e-12
+        )
+    except ValueError:
+        raise ValueError(
+            f"pole_factor {d:g} and band {band:g} give a lower model that does not settle "
+            "in the search range; give a moderate pole_factor (e.g. 5)"
+        ) from None
     p = tau / ts
+    if not all(np.isfinite(x) and x > 0 for x in (wn, c * wn, p, d * p, wn2)):
+        raise ValueError(
+            f"settling_time {ts:g} s (with zero_factor {c:g}, pole_factor {d:g}) gives "
+            "tracking-model frequencies that overflow; give a settling time of ordinary size"
+        )
     return {
         "overshoot": mp,
         "settling_time": ts,

@@ -17,14 +17,16 @@ from functools import cached_property
 import numpy as np
 import pandas as pd
 
-from .plant import ParameterSamples, ParametricPlant, check_frequencies
+from . import _validate as V
+from .plant import ParameterSamples, ParametricPlant, _check_samples, check_frequencies
 
 __all__ = ["Template", "TemplateSet", "templates", "wrap_phase"]
 
 
 def wrap_phase(phase_deg) -> np.ndarray:
     """Bring phases (degrees) into ``(-360, 0]``."""
-    p = np.asarray(phase_deg, dtype=float)
+    p = V.real_array(phase_deg, "phase_deg", nonempty=False, allow_nan=True, allow_inf=True,
+                     what="phases in degrees")
     return p - 360.0 * np.ceil(p / 360.0)
 
 
@@ -89,8 +91,9 @@ class TemplateSet:
 
     def __post_init__(self):
         w = check_frequencies(self.omega, increasing=True)
-        resp = np.asarray(self.response, dtype=complex)
-        nom = np.asarray(self.nominal, dtype=complex)
+        resp = V._as_array(self.response, "response", complex, "complex responses")
+        nom = V._as_array(self.nominal, "nominal", complex, "complex nominal responses")
+        V.string(self.name, "name", empty=True)
         if resp.ndim != 2 or resp.shape[0] != w.size:
             raise ValueError(
                 "response must have shape (n_omega, n_samples) matching omega; "
@@ -109,7 +112,10 @@ class TemplateSet:
                     "on the Nichols chart; move the design frequency"
                 )
         if self.boundary is not None:
-            b = np.asarray(self.boundary, dtype=int)
+            b = V.real_array(self.boundary, "boundary", what="sample indices")
+            if np.any(b != np.round(b)):
+                raise ValueError("boundary must hold integer sample indices")
+            b = b.astype(int)
             if b.ndim != 1 or b.size < 3 or b.min() < 0 or b.max() >= resp.shape[1]:
                 raise ValueError("boundary must index at least 3 samples of the template")
             object.__setattr__(self, "boundary", b)
@@ -121,7 +127,7 @@ class TemplateSet:
     @classmethod
     def from_response(cls, omega, response, nominal, boundary=None, name="P") -> TemplateSet:
         """Templates from precomputed complex responses (e.g. measured data)."""
-        return cls(np.asarray(omega, float), response, nominal, boundary, name=name)
+        return cls(omega, response, nominal, boundary, name=name)
 
     # ------------------------------------------------------------------ coordinates
     def __len__(self) -> int:
@@ -177,13 +183,16 @@ class TemplateSet:
         The sampling's boundary when it has one; otherwise the convex hull of the template
         in Nichols coordinates (an over-estimate of a non-convex template, for plotting).
         """
+        i = V.integer(i, "i")
+        if not -len(self) <= i < len(self):
+            raise IndexError(f"i={i} out of range for {len(self)} frequencies")
         if self.boundary is not None:
             return self.boundary
         pts = np.column_stack([self.phase_deg[i], self.mag_db[i]])
         return _hull_indices(pts)
 
     def __getitem__(self, i: int) -> Template:
-        i = int(i)
+        i = V.integer(i, "template index")
         if not -len(self) <= i < len(self):
             raise IndexError(f"template index {i} out of range for {len(self)} frequencies")
         i %= len(self)
@@ -201,7 +210,8 @@ class TemplateSet:
 
     def index(self, omega: float) -> int:
         """Index of the design frequency closest (relatively) to ``omega``."""
-        i = int(np.argmin(np.abs(np.log(self.omega / float(omega)))))
+        omega = V.real(omega, "omega", positive=True, unit="(rad/s)")
+        i = int(np.argmin(np.abs(np.log(self.omega / omega))))
         if not np.isclose(self.omega[i], omega, rtol=1e-9):
             raise ValueError(f"omega={omega} is not a design frequency of these templates")
         return i
@@ -275,12 +285,17 @@ def templates(
 
     Raises
     ------
+    TypeError
+        ``plant`` not a ParametricPlant, ``samples`` not ParameterSamples, ``omega`` not
+        numbers.
     ValueError
         Bad frequencies, an empty sampling, a non-finite or zero response.
     """
+    V.instance(plant, ParametricPlant, "plant", "a qftlab.plant.ParametricPlant")
     w = check_frequencies(omega, increasing=True)
     if samples is None:
         samples = plant.grid(11)
+    _check_samples(samples)
     if len(samples) == 0:
         raise ValueError("empty template: the parameter sampling has no points")
     resp = plant.freqresp(w, samples)

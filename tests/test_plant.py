@@ -24,7 +24,20 @@ def test_freqresp_is_one_broadcast_over_frequencies_and_samples():
     expect = a[None, :] / (1j * w[:, None] * (1j * w[:, None] + b[None, :]))
     np.testing.assert_allclose(resp, expect, rtol=1e-14)
     nom = plant.nominal_response(w)
-    np.testing.assert_allclose(nom, 0.62 / (1j * w * (1j * w + 0.01)))
+    np.testing.assert_allclose(nom, 0.86 / (1j * w * (1j * w + 15.005)))  # the box centre
+
+
+def test_default_nominal_is_the_box_centre_everywhere():
+    """One default: a plant built without ``nominal`` (directly or from a paper element) has
+    the box centre, ``ElementInterval.nominal``. Fails if either constructor falls back to the
+    lower ends of the intervals (bounds would silently move by the difference)."""
+    from qftlab.paper import ElementInterval
+
+    el = ElementInterval("P11", (0.62, 1.1), (0.01, 30.0))
+    assert ParametricPlant.from_element(el).nominal == el.nominal
+    assert int_lag().nominal == el.nominal
+    assert ParametricPlant.from_element(el, nominal={"a": 0.62, "b": 0.01}).nominal == {
+        "a": 0.62, "b": 0.01}
 
 
 def test_grid_spacing_and_boundary_polygon():

@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
-import numpy as np
+from collections.abc import Mapping, Sequence
 
+import numpy as np
+import pandas as pd
+
+from .. import _validate as V
 from .style import subplots
 
 __all__ = [
@@ -14,6 +18,14 @@ __all__ = [
     "plot_torques",
     "plot_trajectory_set",
 ]
+
+
+def _sequence(value, name: str, what: str) -> list:
+    if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Sequence):
+        raise TypeError(f"{name} must be a sequence of {what}, got {type(value).__name__}")
+    if not value:
+        raise ValueError(f"{name} must hold at least one {what}")
+    return list(value)
 
 
 def _new(ax, nrows, ncols=1, **kw):
@@ -35,6 +47,10 @@ def plot_trajectory_set(trajectories, ax=None):
     -------
     fig, axes
     """
+    trajectories = _sequence(trajectories, "trajectories", "qftlab.paths.Trajectory")
+    for k, tr in enumerate(trajectories):
+        if not all(hasattr(tr, a) for a in ("t", "q", "name")):
+            raise TypeError(f"trajectories[{k}] must be a qftlab.paths.Trajectory")
     fig, axes = _new(ax, 2, width="double", height=3.6, sharex=True)
     for tr in trajectories:
         for j in range(2):
@@ -61,6 +77,9 @@ def plot_tip_paths(paths_xy, reach=None, ax=None):
     -------
     fig, ax
     """
+    V.mapping(paths_xy, "paths_xy", "a dict of name -> (x, y) arrays in m")
+    if reach is not None:
+        reach = V.real(reach, "reach", positive=True, unit="(m)")
     fig, ax = _new(ax, 1, width="single", height=3.2)
     for name, (x, y) in paths_xy.items():
         ax.plot(x, y, label=name)
@@ -90,6 +109,7 @@ def plot_torques(records, ax=None):
     -------
     fig, axes
     """
+    V.mapping(records, "records", "a dict of name -> (t, tau, u)")
     fig, axes = _new(ax, 2, 2, width="double", height=3.8, sharex=True)
     for name, (t, tau, u) in records.items():
         for j in range(2):
@@ -117,6 +137,7 @@ def plot_output_fit(cases, ax=None):
     -------
     fig, axes
     """
+    cases = _sequence(cases, "cases", "(title, t, y, y_hat) tuple")
     n = len(cases)
     fig, axes = _new(ax, 2, n, width="double", height=3.6, squeeze=False)
     for k, (title, t, y, y_hat) in enumerate(cases):
@@ -147,6 +168,11 @@ def plot_identified_intervals(identified, paper, ax=None):
     -------
     fig, axes
     """
+    V.instance(identified, pd.DataFrame, "identified", "a pandas DataFrame")
+    missing = sorted({"element", "a_min", "a_max", "b_min", "b_max"} - set(identified.columns))
+    if missing:
+        raise ValueError(f"identified lacks the columns {missing}")
+    V.mapping(paper, "paper", "a dict of element name -> interval (e.g. Paper.elements)")
     fig, axes = _new(ax, 1, 2, width="double", height=2.6)
     names = list(identified["element"])
     y = np.arange(len(names))
@@ -184,6 +210,9 @@ def plot_closed_loop_errors(cases, ylim_factor=None, ax=None):
     -------
     fig, axes
     """
+    cases = _sequence(cases, "cases", "(title, t, e_truth, curves) tuple")
+    if ylim_factor is not None:
+        ylim_factor = V.real(ylim_factor, "ylim_factor", positive=True)
     n = len(cases)
     fig, axes = _new(ax, 2, n, width="double", height=3.8, squeeze=False, sharex="col")
     styles = [("tab:blue", "--"), ("tab:red", "-."), ("tab:orange", ":"),

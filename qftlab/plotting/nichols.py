@@ -1,13 +1,28 @@
-"""Nichols-chart drawings for QFT: M-contours, templates, bounds, loops, tracking models."""
+"""Nichols-chart drawings for QFT: M-contours, templates, bounds, loops, tracking models.
+
+Frequency labels (of templates, bounds and the marks on a loop) are not placed when they are
+drawn but when the figure is rendered, by one :class:`FrequencyLabels` artist per axes: each
+label goes to the free spot nearest its preferred point (a bound's or template's highest
+point) along its own curve, so that no two labels of the axes overlap, whatever the axis
+limits set afterwards.
+"""
 
 from __future__ import annotations
 
 import control
 import numpy as np
+from matplotlib import patheffects
+from matplotlib.artist import Artist
+from matplotlib.axes import Axes
+from matplotlib.text import Text
+from matplotlib.transforms import IdentityTransform
 
+from .. import _validate as V
 from .style import subplots
 
 __all__ = [
+    "FrequencyLabels",
+    "frequency_labels",
     "nichols_grid",
     "plot_bounds",
     "plot_loop",
@@ -22,8 +37,124 @@ def _fig_ax(ax, **kw):
     if ax is None:
         fig, ax = subplots(1, 1, **kw)
     else:
+        V.instance(ax, Axes, "ax", "a matplotlib Axes or None")
         fig = ax.figure
     return fig, ax
+
+
+class FrequencyLabels(Artist):
+    """The frequency labels of one axes, placed at draw time so that none overlaps another.
+
+    A label has candidate anchor points (data coordinates, e.g. every phase of a bound's top
+    edge) and a preferred one. When the axes is drawn, labels with a single candidate
+    (``fixed``) are placed first, then the others in the order they were added; each takes
+    the candidate nearest its preferred point (in screen distance, a drop below the preferred
+    height counting 3× a sideways shift) whose text box lies inside the axes and overlaps
+    neither the legend nor a label placed before it. If every candidate collides, the
+    preferred visible one is used; a label with no visible candidate is not drawn.
+
+    Use :func:`frequency_labels` to get the artist of an axes.
+    """
+
+    def __init__(self, fontsize: float = 6.0):
+        super().__init__()
+        self.fontsize = fontsize
+        self.items: list[dict] = []
+        self.placed: list[tuple[str, float, float]] = []  # (text, x0, y0) display, last draw
+        self.set_zorder(5)
+
+    def add(self, text, xs, ys, pref, color="k", offset=(0.0, 2.0), ha="center",
+            fixed=False):
+        """Add a label.
+
+        Parameters
+        ----------
+        text : str
+        xs, ys : array_like
+            Candidate anchor points in data coordinates (NaN entries are skipped).
+        pref : int
+            Index of the preferred candidate.
+        color : color
+        offset : (float, float)
+            Offset of the text box from the anchor in points (x, y: box bottom).
+        ha : {"center", "left"}
+            Horizontal alignment of the box on the anchor.
+        fixed : bool
+            Only the preferred candidate is allowed (e.g. a mark on a loop).
+        """
+        xs = np.atleast_1d(np.asarray(xs, float))
+        ys = np.atleast_1d(np.asarray(ys, float))
+        if fixed:
+            xs, ys, pref = xs[pref : pref + 1], ys[pref : pref + 1], 0
+        self.items.append(dict(text=str(text), xs=xs, ys=ys, pref=int(pref), color=color,
+                               offset=offset, ha=ha, fixed=bool(fixed)))
+        self.stale = True
+
+    def draw(self, renderer):
+        if not self.get_visible() or not self.items or self.axes is None:
+            return
+        ax = self.axes
+        box = ax.bbox
+        # clear space between labels: a word space sideways, a hairline vertically
+        padx, pady = renderer.points_to_pixels(3.0), renderer.points_to_pixels(1.0)
+        taken = np.empty((0, 4))  # x0, y0, x1, y1 of the placed boxes (display)
+        legend = ax.get_legend()
+        if legend is not None and legend.get_visible():
+            lb = legend.get_window_extent(renderer)
+            taken = np.array([[lb.x0, lb.y0, lb.x1, lb.y1]])
+        self.placed = []
+        order = [k for k, it in enumerate(self.items) if it["fixed"]]
+        order += [k for k, it in enumerate(self.items) if not it["fixed"]]
+        for k in order:
+            it = self.items[k]
+            txt = Text(0.0, 0.0, it["text"], fontsize=self.fontsize, color=it["color"],
+                       ha="left", va="bottom", transform=IdentityTransform(), clip_on=False)
+            # a thin white halo keeps the digits readable where the label crosses a line
+            txt.set_path_effects([patheffects.withStroke(linewidth=1.6, foreground="white")])
+            txt.set_figure(ax.figure)
+            ext = txt.get_window_extent(renderer)
+            w, h = ext.width, ext.height
+            pts = ax.transData.transform(np.column_stack([it["xs"], it["ys"]]))
+            ox, oy = (renderer.points_to_pixels(v) for v in it["offset"])
+            x0 = pts[:, 0] + ox - (0.5 * w if it["ha"] == "center" else 0.0)
+            y0 = pts[:, 1] + oy
+            x1, y1 = x0 + w, y0 + h
+            ok = np.isfinite(x0) & np.isfinite(y0)
+            with np.errstate(invalid="ignore"):
+                ok &= (x0 >= box.x0) & (x1 <= box.x1) & (y0 >= box.y0) & (y1 <= box.y1)
+            if not ok.any():
+                continue
+            pref = it["pref"] if ok[it["pref"]] else int(np.flatnonzero(ok)[
+                np.argmin(np.abs(np.flatnonzero(ok) - it["pref"]))])
+            px, py = pts[pref]
+            with np.errstate(invalid="ignore"):
+                score = 3.0 * np.maximum(py - pts[:, 1], 0.0) + np.abs(pts[:, 0] - px) + (
+                    np.maximum(pts[:, 1] - py, 0.0))
+            score = np.where(ok, score, np.inf)
+            tx0, ty0, tx1, ty1 = (taken[None, :, c] for c in range(4))
+            clash = (
+                (x0[:, None] < tx1 + padx) & (x1[:, None] > tx0 - padx)
+                & (y0[:, None] < ty1 + pady) & (y1[:, None] > ty0 - pady)
+            ).any(axis=1)
+            free = np.where(clash, np.inf, score)
+            j = int(np.argmin(free)) if np.isfinite(free).any() else pref
+            txt.set_position((x0[j], y0[j]))
+            txt.draw(renderer)
+            taken = np.vstack([taken, [x0[j], y0[j], x1[j], y1[j]]])
+            self.placed.append((it["text"], float(x0[j]), float(y0[j])))
+        self.stale = False
+
+
+def frequency_labels(ax) -> FrequencyLabels:
+    """The :class:`FrequencyLabels` artist of ``ax`` (created and added on first use)."""
+    V.instance(ax, Axes, "ax", "a matplotlib Axes")
+    art = getattr(ax, "_qftlab_frequency_labels", None)
+    if art is None or art.axes is not ax:
+        art = FrequencyLabels()
+        ax.add_artist(art)
+        art.set_clip_on(False)
+        ax._qftlab_frequency_labels = art
+    return art
 
 
 def nichols_grid(ax=None, phase_range=(-360.0, 0.0), mag_range=(-40.0, 40.0),
@@ -45,6 +176,9 @@ def nichols_grid(ax=None, phase_range=(-360.0, 0.0), mag_range=(-40.0, 40.0),
     -------
     fig, ax
     """
+    phase_range = _range(phase_range, "phase_range", "degrees")
+    mag_range = _range(mag_range, "mag_range", "dB")
+    levels_db = V.real_array(levels_db, "levels_db", ndim=1, what="contour levels in dB")
     fig, ax = _fig_ax(ax)
     ph = np.linspace(phase_range[0], phase_range[1], 721)
     mag = np.linspace(mag_range[0], mag_range[1], 601)
@@ -61,6 +195,21 @@ def nichols_grid(ax=None, phase_range=(-360.0, 0.0), mag_range=(-40.0, 40.0),
     ax.set_xlabel("open-loop phase (deg)")
     ax.set_ylabel("open-loop magnitude (dB)")
     return fig, ax
+
+
+def _range(value, name, unit):
+    r = V.real_array(value, name, what=f"(low, high) in {unit}")
+    if r.shape != (2,) or not r[0] < r[1]:
+        raise ValueError(f"{name} must be (low, high) in {unit} with low < high, got {value!r}")
+    return float(r[0]), float(r[1])
+
+
+def _subset(obj, omega, name="omega"):
+    """Indices of the requested design frequencies (all when ``omega`` is None)."""
+    if omega is None:
+        return list(range(obj.omega.size))
+    w = V.real_array(omega, name, what="design frequencies in rad/s")
+    return [obj.index(x) for x in np.atleast_1d(w)]
 
 
 def _colors(n):
@@ -96,9 +245,11 @@ def plot_templates(tpl, ax=None, omega=None, points=False, label=True, color=Non
     -------
     fig, ax
     """
+    from ..templates import TemplateSet
+
+    V.instance(tpl, TemplateSet, "tpl", "a qftlab.templates.TemplateSet")
     fig, ax = _fig_ax(ax)
-    idx = range(len(tpl)) if omega is None else [tpl.index(w) for w in omega]
-    idx = list(idx)
+    idx = _subset(tpl, omega)
     cols = _colors(len(idx)) if color is None else (
         list(color) if isinstance(color, (list, tuple)) and len(color) == len(idx)
         else [color] * len(idx)
@@ -113,8 +264,8 @@ def plot_templates(tpl, ax=None, omega=None, points=False, label=True, color=Non
             ax.plot(t.nominal_phase_deg, t.nominal_mag_db, "s", color=c, ms=2.5, mfc="none")
         if label:
             j = int(np.argmax(t.outline_mag_db))
-            ax.annotate(f"{t.omega:g}", (t.outline_phase_deg[j], t.outline_mag_db[j]),
-                        textcoords="offset points", xytext=(2, 2), fontsize=6, color=c)
+            frequency_labels(ax).add(f"{t.omega:g}", t.outline_phase_deg, t.outline_mag_db, j,
+                                     color=c, offset=(2.0, 2.0), ha="left")
     ax.set_xlabel("phase (deg)")
     ax.set_ylabel("magnitude (dB)")
     return fig, ax
@@ -146,7 +297,8 @@ def plot_bounds(bounds, ax=None, omega=None, color=None, label=True, style=None,
     color : sequence of colors, optional
         One per design frequency.
     label : bool
-        Write the frequency at the top edge's highest point.
+        Write each frequency on its bound's top edge: at the highest point, or the nearest
+        free spot along the edge when another label is there (see :class:`FrequencyLabels`).
     style : dict of str -> dict, optional
         Line style per spec name (default: stability dashed, tracking dotted, disturbance
         dash-dot, combined solid).
@@ -156,12 +308,21 @@ def plot_bounds(bounds, ax=None, omega=None, color=None, label=True, style=None,
     -------
     fig, ax
     """
+    from ..bounds import Bounds
+
+    if isinstance(bounds, dict):
+        if not bounds:
+            raise ValueError("bounds must hold at least one Bounds")
+        for k, b in bounds.items():
+            V.instance(b, Bounds, f"bounds[{k!r}]", "a qftlab.bounds.Bounds")
+        items = list(bounds.items())
+    else:
+        V.instance(bounds, Bounds, "bounds", "a qftlab.bounds.Bounds or a dict of them")
+        items = [(bounds.spec, bounds)]
     new_axes = ax is None
     fig, ax = _fig_ax(ax)
-    items = bounds.items() if isinstance(bounds, dict) else [(bounds.spec, bounds)]
-    items = list(items)
     ref = items[0][1]
-    idx = list(range(ref.omega.size)) if omega is None else [ref.index(w) for w in omega]
+    idx = _subset(ref, omega)
     cols = _colors(ref.omega.size) if color is None else list(color)
     sty = dict(_SPEC_STYLE)
     if style:
@@ -189,8 +350,8 @@ def plot_bounds(bounds, ax=None, omega=None, color=None, label=True, style=None,
                 top = np.where(np.isfinite(hi), hi, -np.inf).max(axis=1)
                 if np.any(np.isfinite(top)):
                     k = int(np.argmax(top))
-                    ax.annotate(f"{b.omega[i]:g}", (ph[k], top[k]),
-                                textcoords="offset points", xytext=(2, 2), fontsize=6, color=c)
+                    top = np.where(np.isfinite(top), top, np.nan)
+                    frequency_labels(ax).add(f"{b.omega[i]:g}", ph, top, k, color=c)
     if new_axes:
         ax.set_xlim(-360, 0)
     ax.set_xlabel("open-loop phase (deg)")
@@ -201,7 +362,10 @@ def plot_bounds(bounds, ax=None, omega=None, color=None, label=True, style=None,
 
 
 def _nichols_curve(L0, omega):
-    resp = np.asarray(L0(1j * omega), dtype=complex).ravel()
+    resp = V._as_array(L0(1j * omega), "L0", complex, "a loop whose response is complex")
+    resp = resp.ravel()
+    if resp.shape != omega.shape:
+        raise ValueError(f"L0 must give one value per frequency, got shape {resp.shape}")
     ph = np.degrees(np.unwrap(np.angle(resp)))
     # one consistent shift so the curve lies in (-360, 0] where possible
     ph = ph - 360.0 * np.ceil(np.max(ph) / 360.0)
@@ -226,18 +390,27 @@ def plot_loop(L0, ax=None, omega=None, marks=None, color="k", label="L0"):
     -------
     fig, ax
     """
-    fig, ax = _fig_ax(ax)
-    w = np.logspace(-3, 5, 800) if omega is None else np.asarray(omega, float)
+    if not (isinstance(L0, control.LTI) or callable(L0)):
+        raise TypeError(
+            f"L0 must be a control.TransferFunction or callable, got {type(L0).__name__}"
+        )
+    if isinstance(L0, control.LTI) and (L0.ninputs != 1 or L0.noutputs != 1):
+        raise ValueError("L0 must be a SISO system")
+    from ..plant import check_frequencies
+
+    w = np.logspace(-3, 5, 800) if omega is None else check_frequencies(omega)
     if marks is not None:
-        w = np.unique(np.concatenate([w, np.asarray(marks, float)]))
+        marks = check_frequencies(marks, name="marks")
+        w = np.unique(np.concatenate([w, marks]))
+    fig, ax = _fig_ax(ax)
     ph, mag = _nichols_curve(L0, w)
     ax.plot(ph, mag, color=color, lw=1.0, label=label)
     if marks is not None:
         for wm in np.asarray(marks, float):
             k = int(np.argmin(np.abs(w - wm)))
             ax.plot(ph[k], mag[k], "o", color=color, ms=2.5)
-            ax.annotate(f"{wm:g}", (ph[k], mag[k]), textcoords="offset points",
-                        xytext=(3, -7), fontsize=6, color=color)
+            frequency_labels(ax).add(f"{wm:g}", ph, mag, k, color=color, offset=(3.0, -7.0),
+                                     ha="left", fixed=True)
     return fig, ax
 
 
@@ -263,6 +436,18 @@ def plot_tracking_models(upper, lower, t_end=0.2, ax=None, n=2001, settling_band
     -------
     fig, ax
     """
+    for label, tf in (("upper", upper), ("lower", lower)):
+        if not isinstance(tf, control.TransferFunction) or tf.ninputs != 1 or tf.noutputs != 1:
+            raise TypeError(f"{label} must be a SISO control.TransferFunction")
+    t_end = V.real(t_end, "t_end", positive=True, unit="(s)")
+    n = V.integer(n, "n", minimum=2)
+    if n > 10**6:
+        raise ValueError(f"n must be at most 1e6 time samples, got {n}")
+    settling_band = V.real(settling_band, "settling_band", positive=True)
+    if settling_time is not None:
+        settling_time = V.real(settling_time, "settling_time", positive=True, unit="(s)")
+    if overshoot is not None:
+        overshoot = V.real(overshoot, "overshoot", nonnegative=True)
     fig, ax = _fig_ax(ax)
     t = np.linspace(0.0, t_end, n)
     _, yu = control.step_response(upper, t)

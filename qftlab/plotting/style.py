@@ -7,6 +7,7 @@ from pathlib import Path
 import matplotlib as mpl
 import matplotlib.pyplot as plt
 
+from .. import _validate as V
 from .. import io
 
 __all__ = ["HOUSE_STYLE", "DPI", "use_style", "subplots", "save"]
@@ -70,15 +71,23 @@ def subplots(nrows: int = 1, ncols: int = 1, width: str | float = "single", heig
     -------
     fig, axes
     """
+    nrows = V.integer(nrows, "nrows", minimum=1)
+    ncols = V.integer(ncols, "ncols", minimum=1)
+    if nrows * ncols > 100:
+        raise ValueError(f"nrows x ncols must be at most 100 axes, got {nrows} x {ncols}")
+    if height is not None:
+        height = V.real(height, "height", positive=True, unit="(inches)")
+        if height > 100:
+            raise ValueError(f"height must be at most 100 inches, got {height!r}")
     use_style()
     if isinstance(width, str):
         if width not in _WIDTHS:
             raise ValueError(f"width must be 'single', 'double' or inches, got {width!r}")
         w = _WIDTHS[width]
     else:
-        w = float(width)
-        if not w > 0:
-            raise ValueError(f"width must be positive inches, got {width!r}")
+        w = V.real(width, "width", finite=False, unit="(inches)")
+        if not (w > 0 and w < 100):
+            raise ValueError(f"width must be positive inches below 100, got {width!r}")
     h = height if height is not None else min(0.62 * w * nrows / max(ncols, 1) + 0.6, 9.5)
     kw.setdefault("layout", "constrained")
     return plt.subplots(nrows, ncols, figsize=(w, h), **kw)
@@ -100,6 +109,10 @@ def save(fig, name: str) -> tuple[Path, Path]:
     -------
     (png_path, pdf_path) : tuple of pathlib.Path
     """
+    from matplotlib.figure import Figure
+
+    if not isinstance(fig, Figure):
+        raise TypeError(f"fig must be a matplotlib Figure, got {type(fig).__name__}")
     if not isinstance(name, str) or not name or Path(name).name != name or "." in name:
         raise ValueError(f"name must be a bare file stem such as '01_open_loop', got {name!r}")
     out = io.FIGURES_DIR

@@ -1,0 +1,179 @@
+"""Argument checks shared by the public functions of qftlab.
+
+Each helper takes the value and the argument's name and returns the value converted (float,
+int, numpy array); a value of the wrong kind raises ``TypeError``, a value of the right kind
+but outside what is allowed raises ``ValueError``, and both messages name the argument and
+say what is expected. The checks run once at a function's entry, never inside vectorised
+kernels.
+"""
+
+from __future__ import annotations
+
+import numbers
+from collections.abc import Mapping
+
+import numpy as np
+
+__all__ = [
+    "as_array",
+    "callable_arg",
+    "choice",
+    "complex_array",
+    "instance",
+    "integer",
+    "mapping",
+    "real",
+    "real_array",
+    "string",
+]
+
+
+def _kind(value) -> str:
+    return type(value).__name__
+
+
+def instance(value, types, name: str, expected: str):
+    """``value`` itself if it is an instance of ``types``; otherwise ``TypeError``."""
+    if not isinstance(value, types):
+        raise TypeError(f"{name} must be {expected}, got {_kind(value)}")
+    return value
+
+
+def string(value, name: str, *, empty: bool = False) -> str:
+    """A ``str`` (non-empty unless ``empty``)."""
+    if not isinstance(value, str):
+        raise TypeError(f"{name} must be a string, got {_kind(value)}")
+    if not empty and not value:
+        raise ValueError(f"{name} must be a non-empty string")
+    return value
+
+
+def choice(value, name: str, options) -> str:
+    """One of the strings ``options``."""
+    opts = ", ".join(repr(o) for o in options)
+    if not isinstance(value, str):
+        raise TypeError(f"{name} must be one of {opts}, got {_kind(value)}")
+    if value not in options:
+        raise ValueError(f"{name} must be one of {opts}, got {value!r}")
+    return value
+
+
+def callable_arg(value, name: str, how: str = ""):
+    """A callable; ``how`` describes the call, e.g. ``"f(s)"``."""
+    if not callable(value):
+        hint = f" as {how}" if how else ""
+        raise TypeError(f"{name} must be callable{hint}, got {_kind(value)}")
+    return value
+
+
+def mapping(value, name: str, expected: str = "a mapping (dict)") -> Mapping:
+    """A mapping (``dict``-like)."""
+    if not isinstance(value, Mapping):
+        raise TypeError(f"{name} must be {expected}, got {_kind(value)}")
+    return value
+
+
+def _is_real_number(value) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def real(
+    value,
+    name: str,
+    *,
+    positive: bool = False,
+    nonnegative: bool = False,
+    finite: bool = True,
+    allow_inf: bool = False,
+    unit: str = "",
+) -> float:
+    """A real number (not a bool, a string or an array), as ``float``.
+
+    ``finite`` rejects NaN and, unless ``allow_inf``, infinities; ``positive`` and
+    ``nonnegative`` restrict the sign.
+    """
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value[()]
+    u = f" {unit}" if unit else ""
+    if not _is_real_number(value):
+        raise TypeError(f"{name} must be a real number{u}, got {_kind(value)}")
+    v = float(value)
+    if finite and (np.isnan(v) or (np.isinf(v) and not allow_inf)):
+        raise ValueError(f"{name} must be a finite number{u}, got {v!r}")
+    if positive and not v > 0:
+        raise ValueError(f"{name} must be positive{u}, got {v!r}")
+    if nonnegative and not v >= 0:
+        raise ValueError(f"{name} must be >= 0{u}, got {v!r}")
+    return v
+
+
+def integer(value, name: str, *, minimum: int | None = None) -> int:
+    """An integer (an ``int``, a numpy integer, or a float with an integral value)."""
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value[()]
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise TypeError(f"{name} must be an integer, got {_kind(value)}")
+    if not isinstance(value, numbers.Integral):
+        v = float(value)
+        if not (np.isfinite(v) and v.is_integer()):
+            raise ValueError(f"{name} must be a whole number, got {value!r}")
+    out = int(value)
+    if minimum is not None and out < minimum:
+        raise ValueError(f"{name} must be >= {minimum}, got {out}")
+    return out
+
+
+def _as_array(value, name: str, dtype, what: str) -> np.ndarray:
+    if value is None or isinstance(value, (str, bytes, Mapping)):
+        raise TypeError(f"{name} must be {what}, got {_kind(value)}")
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError) as exc:  # ragged nested sequences
+        raise ValueError(f"{name} must be {what} (a regular, non-ragged array): {exc}") from None
+    if arr.dtype == object or arr.dtype.kind in "bUSVMm":
+        raise TypeError(f"{name} must be {what}, got an array of {arr.dtype}")
+    if dtype is float and arr.dtype.kind == "c":
+        raise TypeError(f"{name} must be {what}, got complex values")
+    return arr.astype(dtype, copy=False)
+
+
+def as_array(value, name: str, dtype=float, what: str = "an array of numbers") -> np.ndarray:
+    """``np.asarray(value, dtype)``, but a string, ``None``, a mapping, ragged nesting or
+    values of another kind (complex for ``float``, text, objects) raise a named error."""
+    return _as_array(value, name, dtype, what)
+
+
+def real_array(
+    value,
+    name: str,
+    *,
+    ndim: int | None = None,
+    nonempty: bool = True,
+    allow_nan: bool = False,
+    allow_inf: bool = False,
+    what: str = "an array of real numbers",
+) -> np.ndarray:
+    """A float array; ``ndim`` checks the dimension after ``np.asarray``."""
+    arr = _as_array(value, name, float, what)
+    if ndim is not None and arr.ndim != ndim:
+        raise ValueError(f"{name} must be {what} with {ndim} dimension(s), got shape {arr.shape}")
+    if nonempty and arr.size == 0:
+        raise ValueError(f"{name} must not be empty; give {what}")
+    bad = np.isinf(arr) if allow_nan else ~np.isfinite(arr)
+    if allow_inf:
+        bad &= ~np.isinf(arr)
+    if bad.any():
+        raise ValueError(f"{name} contains non-finite values; give {what} (finite)")
+    return arr
+
+
+def complex_array(
+    value, name: str, *, nonempty: bool = True, what: str = "an array of complex numbers"
+) -> np.ndarray:
+    """A finite complex array."""
+    arr = _as_array(value, name, complex, what)
+    if nonempty and arr.size == 0:
+        raise ValueError(f"{name} must not be empty; give {what}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains non-finite values; give {what} (finite)")
+    return arr

@@ -1,0 +1,558 @@
+"""Fuzz of the public API: every wrong argument is answered by an error that names it.
+
+``ENTRIES`` is a table of the public entry points (functions, constructors and methods), each
+with a set of valid keyword arguments. For every entry and every argument, the argument alone
+is replaced by wrong values — wrong types, NaN/inf, empty, ragged and mis-shaped arrays,
+callables returning garbage — first from a fixed pool, then from hypothesis-generated arrays
+(derandomized). The call may succeed (some replacements are valid values), but if it fails it
+must raise ``TypeError`` or ``ValueError`` whose message names the argument (or one of its
+listed aliases), or one of the documented domain errors (``InfeasibleSpecError``,
+``SimulationError``, and ``FileNotFoundError`` for readers of missing files).
+
+The mistakes caught: an unchecked argument that surfaces as ``AttributeError``,
+``IndexError``, ``KeyError`` or numpy's ``could not convert string to float`` deep inside a
+kernel; a check that raises the wrong class; a message that does not say which argument is
+wrong. ``test_every_public_name_is_in_the_table`` keeps the table complete: a new public name
+in a covered module fails it until an entry (or an exemption with its reason) is added. To
+cover a new module (e.g. ``mimo``, ``design``, ``analysis``), append its entries to
+``ENTRIES`` and the module to ``MODULES``. Writers (``io.write_*``, ``plotting.save``) run
+with the data and figure folders pointed at a scratch folder. ``pytest -s`` prints the number
+of entry points and arguments covered.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import importlib
+import tempfile
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import control
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from qftlab import bounds, controllers, identify, io, paper, paths, plotting, robot, simulate, specs
+from qftlab import templates as tmod
+from qftlab.plant import ParameterSamples, ParametricPlant, check_frequencies
+
+# ---------------------------------------------------------------------- shared valid objects
+W = np.array([0.5, 2.0, 10.0])
+
+
+@functools.cache
+def plant():
+    return ParametricPlant(lambda s, k, a: k / (s * (s + a)), {"k": (1.0, 4.0), "a": (1.0, 5.0)})
+
+
+@functools.cache
+def tpl():
+    return tmod.templates(plant(), W, plant().grid(5))
+
+
+@functools.cache
+def stab():
+    return bounds.compute_bounds(tpl(), specs.RobustStability(1.2))
+
+
+@functools.cache
+def arm():
+    return robot.TwoLinkArm()
+
+
+@functools.cache
+def ellipse():
+    return paths.ellipse_path(duration=1.0, dt=0.01)
+
+
+@functools.cache
+def trajectory():
+    return paths.joint_motion("m", 1.0, (0.1, 0.2), (0.3, 0.1), (((0.1, 2, 0.0),), ()), dt=0.01)
+
+
+@functools.cache
+def record():
+    t = np.linspace(0.0, 2.0, 201)
+    u = np.sin(3.0 * t)
+    return t, u, identify.simulate_integrator_lag(t, u, 1.0, 2.0)
+
+
+@functools.cache
+def models():
+    return specs.tracking_models(0.05, 0.08)
+
+
+@functools.cache
+def axes():
+    fig, ax = plt.subplots()
+    return ax
+
+
+def _fresh_ax():
+    ax = axes()
+    ax.cla()
+    return ax
+
+
+@functools.cache
+def _scratch_dir() -> tempfile.TemporaryDirectory:
+    return tempfile.TemporaryDirectory(prefix="qftlab-fuzz-")  # removed at interpreter exit
+
+
+def _scratch() -> str:
+    return _scratch_dir().name
+
+
+def _in_scratch(func):
+    """``func`` with data/ and figures/ pointed at a scratch folder (writers are fuzzed too)."""
+
+    def call(**kw):
+        with contextlib.ExitStack() as stack:
+            for attr in ("DATA_DIR", "FIGURES_DIR"):
+                old = getattr(io, attr)
+                setattr(io, attr, io.Path(_scratch()))
+                stack.callback(setattr, io, attr, old)
+            return func(**kw)
+
+    return call
+
+
+def _tf():
+    return control.tf([1.0], [1.0, 1.0])
+
+
+def _elem():
+    return paper.ElementInterval("P11", (0.6, 1.1), (0.01, 30.0))
+
+
+# ---------------------------------------------------------------------- the table
+@dataclass
+class Entry:
+    """One public entry point.
+
+    Attributes
+    ----------
+    target : str
+        ``module.Name`` or ``module.Name.method``; ``Name`` is the ``__all__`` export covered.
+    call : callable
+        ``call(**kwargs)`` runs the entry point.
+    good : callable
+        Returns valid keyword arguments; each of them is fuzzed in turn.
+    aliases : dict
+        Argument -> further words accepted in the message (e.g. ``"frequenc"`` for omega).
+    allowed : tuple of exception types
+        Documented errors beyond TypeError/ValueError (their message need not name the
+        argument).
+    skip : tuple of str
+        Arguments not fuzzed (with the reason in a comment at the entry).
+    """
+
+    target: str
+    call: Callable
+    good: Callable[[], dict]
+    aliases: dict = field(default_factory=dict)
+    allowed: tuple = ()
+    skip: tuple = ()
+
+    @property
+    def args(self) -> list[str]:
+        return [k for k in self.good() if k not in self.skip]
+
+
+def _spec_entry(cls):
+    return Entry(f"specs.{cls.__name__}", lambda **kw: cls(**kw),
+                 lambda: {"limit": 1.2, "omega": [2.0], "name": "x"})
+
+
+OMEGA = {"omega": ("frequenc",)}
+DOMAIN = (bounds.InfeasibleSpecError, simulate.SimulationError)
+
+ENTRIES: list[Entry] = [
+    # -- plant
+    Entry("plant.check_frequencies", check_frequencies, lambda: {"omega": [1.0, 2.0]}),
+    Entry("plant.ParametricPlant",
+          lambda **kw: ParametricPlant(**kw).freqresp(W, ParametricPlant(**kw).grid(3)),
+          lambda: {"response": lambda s, k: k / (s + 1.0), "parameters": {"k": (1.0, 2.0)},
+                   "nominal": {"k": 1.5}, "spacing": "linear", "name": "P"},
+          aliases={"parameters": ("parameter",), "spacing": ("spacing",),
+                   "nominal": ("nominal",)}),
+    Entry("plant.ParametricPlant.from_element", ParametricPlant.from_element,
+          lambda: {"element": _elem(), "nominal": {"a": 0.8, "b": 1.0}},
+          aliases={"nominal": ("parameter",)}),
+    Entry("plant.ParametricPlant.from_transfer_function",
+          lambda **kw: ParametricPlant.from_transfer_function(**kw).freqresp(W),
+          lambda: {"builder": lambda k: control.tf([k], [1.0, 1.0]),
+                   "parameters": {"k": (1.0, 2.0)}, "nominal": {"k": 1.0}},
+          aliases={"parameters": ("parameter", "builder"), "nominal": ("parameter",)}),
+    Entry("plant.ParametricPlant.grid", lambda **kw: plant().grid(**kw),
+          lambda: {"n": 3, "spacing": "log"}, aliases={"n": ("parameter",)}),
+    Entry("plant.ParametricPlant.edges", lambda **kw: plant().edges(**kw),
+          lambda: {"n": 3, "spacing": "linear"}, aliases={"spacing": ("spacing",)}),
+    Entry("plant.ParametricPlant.random", lambda **kw: plant().random(**kw),
+          lambda: {"n": 4, "seed": 1, "spacing": "linear"}),
+    Entry("plant.ParametricPlant.points", lambda **kw: plant().points(**kw),
+          lambda: {"values": {"k": [1.0, 2.0, 3.0], "a": [1.0, 2.0, 3.0]},
+                   "boundary": [0, 1, 2]},
+          aliases={"values": ("parameter", "points")}),
+    Entry("plant.ParametricPlant.axis", lambda **kw: plant().axis(**kw),
+          lambda: {"name": "k", "n": 3, "spacing": "log"},
+          aliases={"name": ("parameter",), "n": ("parameter",), "spacing": ("parameter",)}),
+    Entry("plant.ParametricPlant.freqresp", lambda **kw: plant().freqresp(**kw),
+          lambda: {"omega": W, "samples": plant().grid(3)}, aliases=OMEGA),
+    Entry("plant.ParametricPlant.nominal_response",
+          lambda **kw: plant().nominal_response(**kw), lambda: {"omega": W}, aliases=OMEGA),
+    Entry("plant.ParametricPlant.with_nominal", lambda **kw: plant().with_nominal(**kw),
+          lambda: {"nominal": {"k": 2.0, "a": 2.0}}, aliases={"nominal": ("parameter",)}),
+    Entry("plant.ParameterSamples", ParameterSamples,
+          lambda: {"values": {"k": [1.0, 2.0, 3.0]}, "kind": "points", "boundary": [0, 1, 2]}),
+    # -- templates
+    Entry("templates.templates", tmod.templates,
+          lambda: {"plant": plant(), "omega": W, "samples": plant().grid(3)}, aliases=OMEGA),
+    Entry("templates.TemplateSet.from_response", tmod.TemplateSet.from_response,
+          lambda: {"omega": [1.0, 2.0], "response": [[1 + 1j, 2 + 0j], [0.5j, 1 + 0j]],
+                   "nominal": [1 + 1j, 0.5j], "boundary": None, "name": "P"},
+          aliases={"omega": ("frequenc",), "response": ("response", "template"),
+                   "nominal": ("nominal",)}),
+    Entry("templates.wrap_phase", tmod.wrap_phase, lambda: {"phase_deg": [10.0, -400.0]}),
+    Entry("templates.TemplateSet.index", lambda **kw: tpl().index(**kw), lambda: {"omega": 2.0},
+          aliases=OMEGA),
+    Entry("templates.TemplateSet.__getitem__", lambda i: tpl()[i], lambda: {"i": 1},
+          aliases={"i": ("index",)}, allowed=(IndexError,)),
+    Entry("templates.TemplateSet.outline_indices", lambda **kw: tpl().outline_indices(**kw),
+          lambda: {"i": 1}, allowed=(IndexError,)),
+    # -- specs
+    Entry("specs.Limit.constant", specs.Limit.constant, lambda: {"value": 1.2}),
+    Entry("specs.Limit.table", specs.Limit.table,
+          lambda: {"omega": [1.0, 2.0], "values": [0.5, np.nan]},
+          aliases={"omega": ("frequenc",), "values": ("limit table",)}),
+    Entry("specs.Limit.transfer_function", specs.Limit.transfer_function,
+          lambda: {"tf": _tf()}),
+    Entry("specs.Limit.function", lambda func: specs.Limit.function(func)(W),
+          lambda: {"func": lambda w: 1.0 + w}, aliases={"func": ("limit",)}),
+    Entry("specs.Limit.coerce", specs.Limit.coerce, lambda: {"limit": 1.2}),
+    Entry("specs.Limit.__call__", lambda omega: specs.Limit.table([1.0, 10.0], [1.0, 2.0])(omega),
+          lambda: {"omega": [2.0]}, aliases=OMEGA),
+    _spec_entry(specs.RobustStability),
+    _spec_entry(specs.Sensitivity),
+    _spec_entry(specs.InputDisturbance),
+    _spec_entry(specs.ControlEffort),
+    _spec_entry(specs.Tracking),
+    Entry("specs.Spec.active", lambda omega: specs.RobustStability(1.2, omega=[2.0]).active(omega),
+          lambda: {"omega": W}, aliases=OMEGA),
+    Entry("specs.Spec.holds", lambda **kw: specs.InputDisturbance(0.5).holds(**kw),
+          lambda: {"omega": [1.0], "L": [[1 + 1j, 2 + 0j]], "P": [[1j, 1 + 0j]]},
+          aliases=OMEGA),
+    Entry("specs.Spec.closed_loop", lambda **kw: specs.ControlEffort(2.0).closed_loop(**kw),
+          lambda: {"L": [[1 + 1j, 2 + 0j]], "G": [1 + 0j]}),
+    Entry("specs.Spec.evaluate", lambda **kw: specs.InputDisturbance(0.5).evaluate(**kw),
+          lambda: {"L": [[1 + 1j, 2 + 0j]], "P": [[1j, 1 + 0j]]}),
+    Entry("specs.Tracking.from_models", specs.Tracking.from_models,
+          lambda: {"upper": models()[0], "lower": models()[1], "omega": [1.0], "name": "t"},
+          aliases=OMEGA),
+    Entry("specs.Tracking.holds", lambda **kw: specs.Tracking(2.0).holds(**kw),
+          lambda: {"omega": [1.0], "L": [[1 + 1j, 2 + 0j]]}, aliases=OMEGA),
+    Entry("specs.tracking_model_parameters", specs.tracking_model_parameters,
+          lambda: {"overshoot": 0.05, "settling_time": 0.08, "zero_factor": 5.0,
+                   "pole_factor": 5.0, "band": 0.02}),
+    Entry("specs.tracking_models", specs.tracking_models,
+          lambda: {"overshoot": 0.05, "settling_time": 0.08, "zero_factor": 5.0,
+                   "pole_factor": 5.0, "band": 0.02}),
+    # -- bounds
+    Entry("bounds.phase_grid", bounds.phase_grid, lambda: {"step": 5.0},
+          aliases={"step": ("phase step",)}),
+    Entry("bounds.compute_bounds", bounds.compute_bounds,
+          lambda: {"templates": tpl(), "spec": specs.RobustStability(1.2),
+                   "phases": bounds.phase_grid(10.0), "method": "auto", "on_infeasible": "raise"},
+          allowed=DOMAIN),
+    Entry("bounds.compute_all", bounds.compute_all,
+          lambda: {"templates": tpl(), "specs": [specs.RobustStability(1.2)],
+                   "phases": bounds.phase_grid(10.0), "method": "points",
+                   "on_infeasible": "flag"},
+          aliases={"specs": ("spec",)}, allowed=DOMAIN),
+    Entry("bounds.combine", lambda bounds_, **kw: bounds.combine(bounds_, **kw),
+          lambda: {"bounds_": [stab(), stab()], "name": "c", "on_infeasible": "warn"},
+          aliases={"bounds_": ("bounds", "combine")}, allowed=DOMAIN),
+    Entry("bounds.check_loop", bounds.check_loop,
+          lambda: {"bounds": stab(), "L0": control.tf([5.0], [1.0, 1.0, 0.0]),
+                   "templates": tpl()}),
+    Entry("bounds.Bounds.index", lambda omega: stab().index(omega), lambda: {"omega": 2.0},
+          aliases=OMEGA),
+    Entry("bounds.Bounds.forbidden", lambda **kw: stab().forbidden(**kw),
+          lambda: {"i": 1, "phase_deg": [-180.0, -90.0], "mag_db": [0.0, 3.0]}),
+    Entry("bounds.Bounds.summary", lambda **kw: stab().summary(**kw),
+          lambda: {"phases": (-180.0, -90.0)}),
+    Entry("bounds.Bounds.to_dataframe", lambda joint: stab().to_dataframe(joint=joint),
+          lambda: {"joint": 1}, aliases={"joint": ("column",)}),
+    Entry("bounds.Bounds.from_dataframe", bounds.Bounds.from_dataframe,
+          lambda: {"df": stab().to_dataframe(), "omega": W, "phases": stab().phases,
+                   "spec": "stability"}, aliases=OMEGA),
+    # -- robot
+    Entry("robot.TwoLinkArm", robot.TwoLinkArm,
+          lambda: {"m1": 2.0, "m2": 3.0, "l1": 0.4, "l2": 0.6, "g": 9.8}),
+    Entry("robot.TwoLinkArm.scaled", lambda **kw: arm().scaled(**kw),
+          lambda: {"factor": 1.2, "params": ("m1", "l2")}),
+    *[
+        Entry(f"robot.TwoLinkArm.{m}", functools.partial(lambda m, **kw: getattr(arm(), m)(**kw), m),
+              functools.partial(lambda names: {k: [0.1, 0.2] for k in names}, names))
+        for m, names in [
+            ("mass_matrix", ("q",)), ("coriolis", ("q", "qd")),
+            ("mass_matrix_rate", ("q", "qd")), ("gravity", ("q",)),
+            ("inverse_dynamics", ("q", "qd", "qdd")), ("forward_dynamics", ("q", "qd", "tau")),
+            ("kinetic_energy", ("q", "qd")), ("potential_energy", ("q",)),
+            ("forward_kinematics", ("q",)),
+        ]
+    ],
+    Entry("robot.TwoLinkArm.inverse_kinematics", lambda **kw: arm().inverse_kinematics(**kw),
+          lambda: {"x": [0.5, 0.6], "y": [0.1, 0.0], "elbow": "up"},
+          aliases={"x": ("point",), "y": ("point",)}),
+    # -- simulate
+    Entry("simulate.simulate", simulate.simulate,
+          lambda: {"arm": arm(), "torque_law": simulate.zero_torque, "t_span": (0.0, 0.01),
+                   "q0": (-1.0, 0.5), "qd0": (0.0, 0.0), "t_eval": [0.0, 0.005, 0.01],
+                   "method": "RK45", "rtol": 1e-6, "atol": 1e-8, "max_speed": 100.0,
+                   "max_step": 0.01},
+          aliases={"q0": ("q0",), "qd0": ("qd0",)}, allowed=DOMAIN),
+    # -- paths
+    Entry("paths.joint_motion", paths.joint_motion,
+          lambda: {"name": "m", "duration": 1.0, "q_start": (0.1, 0.2), "q_move": (0.3, 0.1),
+                   "oscillations": (((0.1, 2, 0.0),), ()), "dt": 0.01}),
+    Entry("paths.identification_trajectories", paths.identification_trajectories,
+          lambda: {"dt": 0.05}),
+    Entry("paths.validation_trajectory", paths.validation_trajectory, lambda: {"dt": 0.05}),
+    Entry("paths.ellipse_path", paths.ellipse_path,
+          lambda: {"duration": 1.0, "dt": 0.01, "center": (0.68, 0.0), "semi_axes": (0.2, 0.1)}),
+    Entry("paths.arbitrary_path", paths.arbitrary_path, lambda: {"duration": 1.0, "dt": 0.01}),
+    Entry("paths.cartesian_to_joint", paths.cartesian_to_joint,
+          lambda: {"arm": arm(), "path": ellipse(), "elbow": "down"},
+          aliases={"arm": ("arm",)}),
+    Entry("paths.cartesian_test_trajectories", paths.cartesian_test_trajectories,
+          lambda: {"arm": arm(), "duration": 1.0, "dt": 0.01, "elbow": "down"},
+          aliases={"arm": ("arm",)}),
+    Entry("paths.summary_table", paths.summary_table, lambda: {"trajectories": [trajectory()]}),
+    Entry("paths.Trajectory", paths.Trajectory,
+          lambda: {"t": [0.0, 1.0], "q": np.zeros((2, 2)), "qd": np.zeros((2, 2)),
+                   "qdd": np.zeros((2, 2)), "name": "x"}),
+    Entry("paths.CartesianPath", paths.CartesianPath,
+          lambda: {"t": [0.0, 1.0], "p": np.zeros((2, 2)), "pd": np.zeros((2, 2)),
+                   "pdd": np.zeros((2, 2)), "name": "x"}),
+    # -- io (writers write into a scratch folder)
+    Entry("io.write_csv", _in_scratch(io.write_csv),
+          lambda: {"df": stab().summary(), "name": "fuzz.csv"}),
+    Entry("io.write_json", _in_scratch(io.write_json), lambda: {"obj": {"a": 1}, "name": "f.json"},
+          aliases={"obj": ("json", "serialis")}),
+    Entry("io.atomic_write_bytes", _in_scratch(io.atomic_write_bytes),
+          lambda: {"path": io.Path(_scratch()) / "x.bin", "payload": b"x"}, skip=("path",)),
+    Entry("io.data_path", io.data_path, lambda: {"name": "paper.json"}),
+    Entry("io.exists", io.exists, lambda: {"name": "paper.json"}),
+    Entry("io.read_json", io.read_json, lambda: {"name": "paper.json"},
+          allowed=(FileNotFoundError,)),
+    Entry("io.read_csv", io.read_csv, lambda: {"name": "bounds.csv"},
+          allowed=(FileNotFoundError,)),
+    # -- paper
+    Entry("paper.load", paper.load, lambda: {"path": None}, allowed=(OSError,)),
+    Entry("paper.ElementInterval", paper.ElementInterval,
+          lambda: {"name": "P11", "a": (0.6, 1.1), "b": (0.01, 30.0), "note": ""}),
+    Entry("paper.eq6_coriolis", paper.eq6_coriolis,
+          lambda: {"arm": arm(), "q": [0.1, 0.2], "qd": [[0.3, 0.4], [0.1, 0.0]]}),
+    Entry("paper.Paper.prefilter_tf", lambda joint: paper.load().prefilter_tf(joint),
+          lambda: {"joint": 1}),
+    # -- plotting (Nichols charts), all drawing into one reused axes
+    Entry("plotting.nichols_grid", lambda **kw: plotting.nichols_grid(ax=_fresh_ax(), **kw),
+          lambda: {"phase_range": (-270.0, -90.0), "mag_range": (-10.0, 10.0),
+                   "levels_db": (0.0, 3.0)}),
+    Entry("plotting.plot_templates", lambda **kw: plotting.plot_templates(**kw),
+          lambda: {"tpl": tpl(), "ax": _fresh_ax(), "omega": [2.0]}, aliases=OMEGA),
+    Entry("plotting.plot_bounds", lambda **kw: plotting.plot_bounds(**kw),
+          lambda: {"bounds": {"stability": stab()}, "ax": _fresh_ax(), "omega": [2.0]},
+          aliases=OMEGA),
+    Entry("plotting.plot_loop", lambda **kw: plotting.plot_loop(**kw),
+          lambda: {"L0": control.tf([5.0], [1.0, 1.0, 0.0]), "ax": _fresh_ax(),
+                   "omega": [1.0, 10.0], "marks": [2.0]}),
+    Entry("plotting.plot_tracking_models", lambda **kw: plotting.plot_tracking_models(**kw),
+          lambda: {"upper": models()[0], "lower": models()[1], "t_end": 0.2,
+                   "ax": _fresh_ax(), "n": 50}),
+    Entry("plotting.frequency_labels", plotting.frequency_labels, lambda: {"ax": _fresh_ax()}),
+    Entry("plotting.save", _in_scratch(plotting.save),
+          lambda: {"fig": axes().figure, "name": "fuzz"}),
+    Entry("plotting.subplots", plotting.subplots,
+          lambda: {"nrows": 1, "ncols": 2, "width": "double", "height": 2.0}),
+    # -- plotting (time plots of the arm)
+    Entry("plotting.plot_joint_response", plotting.plot_joint_response,
+          lambda: {"df": simulate.simulate(arm(), simulate.zero_torque, (0.0, 0.01), (0.1, 0.2)),
+                   "columns": (("q1", "q2"),), "labels": ["q (rad)"]}),
+    Entry("plotting.plot_arm_poses", plotting.plot_arm_poses,
+          lambda: {"arm": arm(), "q": trajectory().q, "n_poses": 3}),
+    Entry("plotting.plot_energy", plotting.plot_energy,
+          lambda: {"t": [0.0, 1.0, 2.0], "energy": [1.0, 1.0, 1.1]}),
+    Entry("plotting.plot_mass_matrix_check", plotting.plot_mass_matrix_check,
+          lambda: {"q2": [0.0, 1.0], "eigenvalues": [[0.1, 1.0], [0.2, 0.9]]}),
+    # -- identify (entry points of the record-level functions)
+    Entry("identify.check_record", identify.check_record,
+          lambda: {"t": record()[0], "u": record()[1], "y": record()[2]},
+          aliases={"t": ("length",), "u": ("length",), "y": ("length",)}),
+    Entry("identify.finite_fourier", identify.finite_fourier,
+          lambda: {"t": record()[0], "x": record()[1], "w": [1.0, 3.0]}, aliases={"x": ("t",)}),
+    Entry("identify.default_frequencies", identify.default_frequencies,
+          lambda: {"t": record()[0], "u": record()[1], "n": 20, "rel_level": 1e-3},
+          aliases={"u": ("x",)}),
+    Entry("identify.simulate_integrator_lag", identify.simulate_integrator_lag,
+          lambda: {"t": record()[0], "u": record()[1], "a": 1.0, "b": 2.0, "y0": 0.0,
+                   "yd0": 0.0}),
+    Entry("identify.fit_percent", identify.fit_percent,
+          lambda: {"y": [1.0, 2.0, 3.0], "yhat": [1.1, 2.0, 2.9]}),
+    Entry("identify.integrator_lag_response", identify.integrator_lag_response,
+          lambda: {"w": [1.0, 2.0], "a": 1.0, "b": 2.0}),
+    Entry("identify.response_fit_percent", identify.response_fit_percent,
+          lambda: {"G": [1 + 1j, 2 + 0j], "G_hat": [1 + 1j, 2.1 + 0j]}),
+    Entry("identify.torque_record", identify.torque_record,
+          lambda: {"arm": arm(), "trajectory": trajectory(), "gravity": "compensate"}),
+    # -- controllers
+    Entry("controllers.PID", controllers.PID, lambda: {"kp": 1.0, "ki": 0.5, "kd": 0.1}),
+    Entry("controllers.LagLead", controllers.LagLead,
+          lambda: {"K": 1.0, "T1": 0.1, "T2": 0.01, "a": 100.0}),
+    Entry("controllers.Prefilter", controllers.Prefilter, lambda: {"p1": 10.0, "p2": 100.0}),
+    Entry("controllers.from_dict", controllers.from_dict,
+          lambda: {"d": controllers.PID(1.0, 0.5, 0.1).to_dict()}),
+]
+
+#: Modules whose whole ``__all__`` must be in the table (or exempt below, with the reason).
+MODULES = ["plant", "templates", "specs", "bounds", "robot", "simulate", "paths", "io",
+           "paper", "plotting.nichols", "plotting.timeplots", "plotting.style", "controllers"]
+EXEMPT = {
+    "specs.Spec": "abstract base; its methods are fuzzed through the concrete specs",
+    "specs.OutputDisturbance": "an alias of Sensitivity",
+    "bounds.InfeasibleSpecError": "an exception class",
+    "bounds.Bounds": "built by compute_bounds; its methods are in the table",
+    "templates.Template": "a plain record returned by TemplateSet[i]",
+    "simulate.SimulationError": "an exception class",
+    "simulate.zero_torque": "ignores its arguments by design (tau = 0)",
+    "paths.IDENTIFICATION_MOTIONS": "a constant",
+    "paths.VALIDATION_MOTION": "a constant",
+    "io.REPO_ROOT": "a constant",
+    "io.DATA_DIR": "a constant",
+    "io.FIGURES_DIR": "a constant",
+    "paper.Paper": "built by paper.load",
+    "paper.PID": "re-exported from qftlab.controllers (covered with that module)",
+    "plotting.nichols.FrequencyLabels": "an artist; used through frequency_labels",
+    "plotting.style.HOUSE_STYLE": "a constant",
+    "plotting.style.DPI": "a constant",
+    "plotting.style.use_style": "takes no arguments",
+}
+
+ALLOWED = (TypeError, ValueError)
+
+# ---------------------------------------------------------------------- wrong values
+
+
+def _garbage(*a, **k):
+    return "garbage"
+
+
+def _wrong_length(*a, **k):
+    return np.ones(7)
+
+
+def _nan_out(*a, **k):
+    return np.full(2, np.nan)
+
+
+def _pool():
+    return [
+        None, "abc", "", b"xy", True, 1j, object(), {"x": 1}, (), [], set(),
+        np.nan, np.inf, -np.inf, -1.0, 0.0, 2.5, -3, 0, 10**12, 1e308, 5e-324,
+        [np.nan], [np.inf, 1.0], [1.0, -1.0], [[1.0, 2.0], [3.0]], ["a", "b"],
+        np.array([]), np.zeros((0, 2)), np.full((2, 3), np.nan), np.ones((3, 3, 3)),
+        np.array([1.0, np.nan]), np.array([1 + 1j, 2.0]), np.array(["a", "b"]),
+        _garbage, _wrong_length, _nan_out,
+    ]
+
+
+def _names(entry: Entry, arg: str) -> tuple[str, ...]:
+    return (arg, *entry.aliases.get(arg, ()))
+
+
+def _run(entry: Entry, arg: str, value) -> None:
+    kw = dict(entry.good())
+    kw[arg] = value
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            entry.call(**kw)
+    except DOMAIN + entry.allowed:
+        return
+    except ALLOWED as exc:
+        msg = str(exc).lower()
+        names = _names(entry, arg)
+        assert any(n.lower() in msg for n in names), (
+            f"{entry.target}({arg}={value!r}) raised {type(exc).__name__} without naming "
+            f"{names}: {exc}"
+        )
+    except Exception as exc:  # anything else is a bug: an unchecked argument
+        raise AssertionError(
+            f"{entry.target}({arg}={value!r}) raised {type(exc).__name__}: {exc}"
+        ) from exc
+    finally:
+        if entry.target.startswith("plotting."):  # figures made for ax=None
+            keep = axes().figure.number
+            for num in plt.get_fignums():
+                if num != keep:
+                    plt.close(num)
+
+
+CASES = [(e, a) for e in ENTRIES for a in e.args]
+IDS = [f"{e.target}:{a}" for e, a in CASES]
+
+
+def test_valid_calls_pass():
+    """The table's valid arguments are valid (else every fuzz case would test nothing)."""
+    for e in ENTRIES:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            e.call(**e.good())
+
+
+@pytest.mark.parametrize(("entry", "arg"), CASES, ids=IDS)
+def test_wrong_values_are_named(entry, arg):
+    """Every value of the fixed pool, in place of each argument in turn."""
+    for value in _pool():
+        _run(entry, arg, value)
+
+
+ARRAYS = hnp.arrays(
+    dtype=st.sampled_from([np.float64, np.complex128, np.int64, np.bool_]),
+    shape=hnp.array_shapes(min_dims=0, max_dims=3, min_side=0, max_side=3),
+    elements=None,
+)
+
+
+@pytest.mark.parametrize(("entry", "arg"), CASES, ids=IDS)
+@settings(max_examples=12, derandomize=True, deadline=None, database=None,
+          suppress_health_check=list(HealthCheck))
+@given(value=ARRAYS)
+def test_random_arrays_are_named(entry, arg, value):
+    """hypothesis arrays (any dtype, 0-3 dimensions, sides 0-3, NaN/inf included)."""
+    _run(entry, arg, value)
+
+
+def _exports(module: str) -> list[str]:
+    return list(importlib.import_module(f"qftlab.{module}").__all__)
+
+
+def test_every_public_name_is_in_the_table():
+    """Each ``__all__`` name of the covered modules has an entry or a stated exemption."""
+    covered = {".".join(e.target.split(".")[:2]) for e in ENTRIES}
+    for sub in ("nichols", "timeplots", "style"):
+        covered |= {f"plotting.{sub}.{e.target.split('.')[1]}" for e in ENTRIES
+                    if e.target.startswith("plotting.")}
+    missing = [f"{m}.{n}" for m in MODULES for n in _exports(m)
+               if f"{m}.{n}" not in covered and f"{m}.{n}" not in EXEMPT]
+    assert not missing, f"public names without a fuzz entry: {missing}"
+    n_args = len(CASES)
+    print(f"\nAPI fuzz: {len(ENTRIES)} entry points, {n_args} arguments, "
+          f"{len(_pool())} pool values + 12 hypothesis arrays each")
