@@ -79,6 +79,7 @@ from scipy import linalg, optimize
 from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicHermiteSpline
 
+from . import _validate as V
 from .robot import TwoLinkArm
 from .simulate import SimulationError, simulate
 
@@ -143,9 +144,9 @@ def check_record(t, u, y, *, n_inputs=None, n_outputs=None):
         For mismatched lengths, non-finite values, fewer than :data:`MIN_SAMPLES` samples,
         non-increasing or non-uniform time, a constant input or a wrong number of channels.
     """
-    t = np.asarray(t, dtype=float)
-    u = np.asarray(u, dtype=float)
-    y = np.asarray(y, dtype=float)
+    t = V.as_array(t, "t", float, "sample times in s")
+    u = V.as_array(u, "u", float, "input samples")
+    y = V.as_array(y, "y", float, "output samples")
     if t.ndim != 1:
         raise ValueError(f"t must be a 1-D array of sample times, got shape {t.shape}")
     for name, arr in (("u", u), ("y", y)):
@@ -230,9 +231,12 @@ def finite_fourier(t, x, w):
         ``int_0^T x(t) exp(-j w t) dt`` by composite Simpson quadrature (error of order
         ``(w h)^4`` relative, ``h`` the sample interval).
     """
-    t = np.asarray(t, dtype=float)
-    x = np.asarray(x, dtype=float)
-    w = np.asarray(w, dtype=float)
+    t = V.as_array(t, "t", float, "sample times in s")
+    x = V.as_array(x, "x", float, "signal samples")
+    w = V.as_array(w, "w", float, "frequencies in rad/s")
+    if t.ndim != 1 or t.size < 2 or x.shape[:1] != t.shape:
+        raise ValueError(f"t must be 1-D with >= 2 samples and x one row per time, got "
+                         f"t {t.shape}, x {x.shape}")
     tau = t - t[0]
     h = tau[-1] / (len(tau) - 1)
     wts = _simpson_weights(len(tau), h)
@@ -263,7 +267,13 @@ def default_frequencies(t, u, n=160, rel_level=1e-3):
         ``pi / (20 h)`` (a twentieth of the Nyquist frequency, where the quadrature of
         :func:`finite_fourier` is still accurate to about 1e-6).
     """
-    t = np.asarray(t, dtype=float)
+    t = V.as_array(t, "t", float, "sample times in s")
+    if t.ndim != 1 or t.size < 2:
+        raise ValueError(f"t must be a 1-D array of >= 2 sample times, got shape {t.shape}")
+    n = V.integer(n, "n", minimum=2)
+    if n > 10**6:
+        raise ValueError(f"n must be at most 1e6 frequencies, got {n}")
+    rel_level = V.real(rel_level, "rel_level", positive=True)
     T = t[-1] - t[0]
     h = T / (len(t) - 1)
     w_lo = 0.2 * 2.0 * np.pi / T
@@ -693,8 +703,9 @@ def simulate_integrator_lag(t, u, a, b, y0=0.0, yd0=0.0):
     ValueError
         If ``t`` is not uniform and increasing or ``u`` does not have one sample per time.
     """
-    t = np.asarray(t, dtype=float)
-    u = np.asarray(u, dtype=float)
+    t = V.as_array(t, "t", float, "sample times in s")
+    u = V.as_array(u, "u", float, "input samples")
+    a, b, y0, yd0 = (V.real(v, k) for k, v in (("a", a), ("b", b), ("y0", y0), ("yd0", yd0)))
     if u.shape != t.shape:
         raise ValueError(f"u must have one sample per time ({t.size}), got shape {u.shape}")
     h = _uniform_step(t)
@@ -724,8 +735,8 @@ def fit_percent(y, yhat):
     ValueError
         If the shapes differ or ``y`` is constant.
     """
-    y = np.asarray(y, dtype=float)
-    yhat = np.asarray(yhat, dtype=float)
+    y = V.as_array(y, "y", float, "measured samples")
+    yhat = V.as_array(yhat, "yhat", float, "model samples")
     if y.shape != yhat.shape:
         raise ValueError(f"y and yhat must have the same shape, got {y.shape} and {yhat.shape}")
     spread = np.linalg.norm(y - y.mean())
@@ -736,7 +747,9 @@ def fit_percent(y, yhat):
 
 def integrator_lag_response(w, a, b):
     """Complex ``a / (jw (jw + b))`` at frequencies ``w`` in rad/s (broadcasts over a, b)."""
-    s = 1j * np.asarray(w, dtype=float)
+    s = 1j * V.as_array(w, "w", float, "frequencies in rad/s")
+    a = V.as_array(a, "a", float, "gains a")
+    b = V.as_array(b, "b", float, "poles b in rad/s")
     return a / (s * (s + b))
 
 
@@ -753,8 +766,11 @@ def response_fit_percent(G, G_hat):
     float
         100 for identical responses; each frequency counts by its relative error.
     """
-    G = np.asarray(G)
-    rel = np.abs(G - np.asarray(G_hat)) / np.abs(G)
+    G = V.as_array(G, "G", complex, "a complex frequency response")
+    G_hat = V.as_array(G_hat, "G_hat", complex, "a complex frequency response")
+    if G.shape != G_hat.shape:
+        raise ValueError(f"G and G_hat must have the same shape, got {G.shape} and {G_hat.shape}")
+    rel = np.abs(G - G_hat) / np.abs(G)
     return float(100.0 * (1.0 - np.sqrt(np.mean(rel**2))))
 
 
@@ -864,6 +880,176 @@ def interval_hull(fits):
     return hull[["element", "a_min", "a_max", "b_min", "b_max", "n_fits"]]
 
 
+def gate_fits(fits, min_fit):
+    """Mark the per-record fits that are good enough to enter the interval hull.
+
+    Parameters
+    ----------
+    fits : pandas.DataFrame
+        From :func:`identify_trajectories` (columns ``trajectory, element, a, b,
+        fit_percent``; elements P11, P12, P21, P22 and optionally q11, q22).
+    min_fit : float
+        Threshold in percent on the time-domain fit of an output.  ``P_ij`` is accepted when
+        the fit of its output ``q_i`` reaches it; ``q_ii`` (built from all four elements of
+        the record's 2 × 2 model) when the fits of both outputs reach it.  The fit percent
+        of a ``q_ii`` row itself, the agreement of ``a/(s(s+b))`` with ``1/[P^-1]_ii``,
+        says nothing about the data and is not gated.
+
+    Returns
+    -------
+    pandas.DataFrame
+        A copy of ``fits`` with two columns added: ``fit_of`` (what the row's fit percent
+        measures: ``"output q1 (time)"`` / ``"output q2 (time)"`` for P elements,
+        ``"1/[P^-1]_ii (response)"`` for q elements) and ``accepted`` (bool).
+
+    Raises
+    ------
+    ValueError
+        If a column is missing, ``min_fit`` is not a finite number, or a record has q rows
+        without its four P rows.
+    """
+    if not isinstance(fits, pd.DataFrame):
+        raise TypeError(f"fits must be a pandas DataFrame (from identify_trajectories), got "
+                        f"{type(fits).__name__}")
+    missing = {"trajectory", "element", "fit_percent"} - set(fits.columns)
+    if missing:
+        raise ValueError(f"fits lacks column(s) {sorted(missing)}")
+    if not (np.isscalar(min_fit) and np.isfinite(min_fit)):
+        raise ValueError(f"min_fit must be a finite number in percent, got {min_fit!r}")
+    out = fits.copy()
+    element = out["element"].astype(str)
+    is_p = element.isin([name for name, _, _ in _ELEMENTS])
+    is_q = element.isin(["q11", "q22"])
+    output = element.str[1].where(is_p)
+    out["fit_of"] = np.where(is_p, "output q" + output.fillna("") + " (time)",
+                             np.where(is_q, "1/[P^-1]_ii (response)", ""))
+    p_rows = out[is_p]
+    counts = p_rows.groupby("trajectory").element.nunique()
+    worst = p_rows.groupby("trajectory").fit_percent.min()
+    q_traj = out.loc[is_q, "trajectory"]
+    lacking = sorted(set(q_traj) - set(counts[counts == 4].index))
+    if lacking:
+        raise ValueError(f"records {lacking} have q rows but not all of P11, P12, P21, P22; "
+                         "pass the fits of identify_trajectories unchanged")
+    out["accepted"] = np.where(is_p, out["fit_percent"] >= min_fit,
+                               out["trajectory"].map(worst).fillna(-np.inf) >= min_fit)
+    out.loc[~(is_p | is_q), "accepted"] = True
+    out["accepted"] = out["accepted"].astype(bool)
+    return out
+
+
+def gravity_stiffness(arm, q, step=1e-5):
+    """Gradient ``K(q) = dG/dq`` of the gravity torques: the arm's posture-dependent spring.
+
+    Near a posture ``q0`` the gravity torque is ``G(q0) + K(q0) (q - q0)``, so the
+    linearised arm is ``M(q0) dq'' + K(q0) dq = dtau``: a load ``G(q0)`` plus a spring.
+    ``K`` is the Hessian of the potential energy, symmetric; positive definite where the
+    arm hangs (a stable pendulum), indefinite or negative where it points up.
+
+    Parameters
+    ----------
+    arm : qftlab.robot.TwoLinkArm
+        Anything with a vectorised ``gravity(q)`` in N·m.
+    q : array_like, shape (..., 2)
+        Joint angles in rad.
+    step : float
+        Central-difference step in rad (the error is of order ``step**2`` relative).
+
+    Returns
+    -------
+    ndarray, shape (..., 2, 2)
+        ``K[..., i, j] = dG_i/dq_j`` in N·m/rad.
+
+    Raises
+    ------
+    ValueError
+        If ``q`` is not finite with a last axis of length 2, or ``step`` is out of range.
+    """
+    q = np.asarray(q, dtype=float)
+    if q.shape[-1:] != (2,) or not np.all(np.isfinite(q)):
+        raise ValueError(f"q must be finite with last axis of length 2, got shape {q.shape}")
+    if not (np.isscalar(step) and 0 < step < 1e-2):
+        raise ValueError(f"step must be a number in (0, 0.01) rad, got {step!r}")
+    cols = []
+    for j in range(2):
+        dq = np.zeros(2)
+        dq[j] = step
+        cols.append((arm.gravity(q + dq) - arm.gravity(q - dq)) / (2 * step))
+    return np.stack(cols, axis=-1)
+
+
+def pendulum_frequencies(arm, q):
+    """Frequencies of the arm's small free swings about postures ``q`` (no torque).
+
+    The roots of ``det(K(q) - w^2 M(q)) = 0`` with ``K`` from :func:`gravity_stiffness`.
+
+    Parameters
+    ----------
+    arm : qftlab.robot.TwoLinkArm
+        Supplies ``mass_matrix`` and ``gravity``.
+    q : array_like, shape (..., 2)
+        Joint angles in rad.
+
+    Returns
+    -------
+    ndarray, shape (..., 2)
+        Per posture, ascending, ``sign(lam) sqrt(|lam|)`` in rad/s of the two eigenvalues
+        ``lam`` of ``M^-1 K``: a positive entry is the frequency of a pendulum mode, a
+        negative one the divergence rate of a mode that falls (an inverted pendulum).
+
+    Raises
+    ------
+    ValueError
+        As :func:`gravity_stiffness`.
+    """
+    K = gravity_stiffness(arm, q)
+    M = arm.mass_matrix(q)
+    L = np.linalg.cholesky(M)
+    Linv = np.linalg.inv(L)
+    S = Linv @ (0.5 * (K + np.swapaxes(K, -1, -2))) @ np.swapaxes(Linv, -1, -2)
+    lam = np.linalg.eigvalsh(S)
+    return np.sign(lam) * np.sqrt(np.abs(lam))
+
+
+def inertia_gain_ranges(arm, q):
+    """High-frequency gains of the arm's plant elements over a set of postures.
+
+    Above the pendulum frequencies (:func:`pendulum_frequencies`) and the identification
+    band the gravity-compensated arm at a posture ``q`` is ``M(q)^-1 / s^2``, so the gain
+    ``a`` of ``P_ij`` tends to ``[M(q)^-1]_ij`` and that of ``q_ii = 1/[P^-1]_ii`` to
+    ``1 / M_ii(q)``.  Their ranges over the postures set the height of the high-frequency
+    templates that the physics asks for.
+
+    Parameters
+    ----------
+    arm : qftlab.robot.TwoLinkArm
+        Supplies ``mass_matrix``.
+    q : array_like, shape (N, 2)
+        Postures in rad (e.g. all samples of a set of motions).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Index ``P11, P12, P21, P22, q11, q22``; columns ``a_min, a_max`` (rad/(N·m·s²)) and
+        ``height_db = 20 log10(max |a| / min |a|)``, the height of a template of
+        ``a/s^2`` over these gains (infinite if ``a`` changes sign).
+    """
+    q = np.asarray(q, dtype=float)
+    if q.ndim != 2 or q.shape[1] != 2 or q.shape[0] < 1 or not np.all(np.isfinite(q)):
+        raise ValueError(f"q must be a finite (N, 2) array of postures, got shape {q.shape}")
+    M = arm.mass_matrix(q)
+    Minv = np.linalg.inv(M)
+    gains = {name: Minv[:, i, j] for name, i, j in _ELEMENTS}
+    gains["q11"], gains["q22"] = 1.0 / M[:, 0, 0], 1.0 / M[:, 1, 1]
+    rows = {}
+    for name, a in gains.items():
+        lo, hi = float(a.min()), float(a.max())
+        same_sign = lo * hi > 0
+        height = 20 * np.log10(np.abs(a).max() / np.abs(a).min()) if same_sign else np.inf
+        rows[name] = (lo, hi, float(height))
+    return pd.DataFrame.from_dict(rows, orient="index", columns=["a_min", "a_max", "height_db"])
+
+
 # ----------------------------------------------------------------------------- arm records
 def torque_record(arm, trajectory, gravity="compensate"):
     """Input/output record of a joint trajectory: the required torques and the joint angles.
@@ -887,8 +1073,12 @@ def torque_record(arm, trajectory, gravity="compensate"):
     y : ndarray, shape (N, 2)
         Joint angles in rad.
     """
-    if gravity not in ("compensate", "include"):
-        raise ValueError(f"gravity must be 'compensate' or 'include', got {gravity!r}")
+    V.choice(gravity, "gravity", ("compensate", "include"))
+    for label, obj, attrs in (("arm", arm, ("inverse_dynamics", "gravity")),
+                              ("trajectory", trajectory, ("t", "q", "qd", "qdd"))):
+        if not all(hasattr(obj, a) for a in attrs):
+            raise TypeError(f"{label} must have {', '.join(attrs)} (a qftlab.robot.TwoLinkArm, "
+                            f"a qftlab.paths.Trajectory), got {type(obj).__name__}")
     tau = arm.inverse_dynamics(trajectory.q, trajectory.qd, trajectory.qdd)
     if gravity == "compensate":
         tau = tau - arm.gravity(trajectory.q)
@@ -1071,26 +1261,89 @@ def box_centre_model(elements):
     return MimoIntegratorLag(a=a, b=b)
 
 
-def _loop_matrices(model):
-    """Open-loop realisation of a 2 × 2 integrator-lag plant with six states.
+#: Default relative tolerance below which the two poles of a row count as one
+#: (:func:`minimal_loop_matrices`).
+POLE_MERGE_RTOL = 1e-4
 
-    States ``[q1, q2, v11, v12, v21, v22]``: the outputs (relative to their initial values)
-    and the rate of each element, ``v_ij' = -b_ij v_ij + a_ij u_j``, ``q_i' = v_i1 + v_i2``.
-    Returns ``A (6, 6), B (6, 2), Cq (2, 6), Cv (2, 6)`` (``q = Cq x``, ``q' = Cv x``).
+
+def _check_rtol(rtol):
+    if not (np.isscalar(rtol) and np.isfinite(rtol) and 0 <= rtol < 1):
+        raise ValueError(f"rtol must be a number in [0, 1), got {rtol!r}")
+    return float(rtol)
+
+
+def minimal_loop_matrices(model, rtol=POLE_MERGE_RTOL):
+    """Realisation of a 2 × 2 integrator-lag plant without hidden (cancelled) modes.
+
+    States: the two outputs ``q1, q2`` (relative to their initial values), then one rate
+    ``v`` per distinct (row, pole) with a non-zero gain, ``v' = -b v + sum_j a_ij u_j``
+    over the elements of that row sharing the pole, and ``q_i' = sum v`` over row i.
+
+    Parameters
+    ----------
+    model : MimoIntegratorLag
+        The plant.
+    rtol : float
+        The two poles of a row are one pole when ``|b_i1 - b_i2| <= rtol max(|b_i1|,
+        |b_i2|)``.  Two elements ``a_1/(s(s+b_1))``, ``a_2/(s(s+b_2))`` of one row differ
+        from a common-pole pair by terms of relative size ``|b_1 - b_2| / |s + b|``; below
+        ``rtol`` the second rate state is a near pole-zero cancellation that the output
+        hardly sees, and a realisation that keeps it reports a mode of the fit's round-off,
+        not of the plant (a fitted row with poles equal to 1e-6 would otherwise keep an
+        open-loop pole that no feedback moves).  The default ``1e-4`` lies far above the
+        fit's numerical precision and far below what records fitted to a few percent can
+        resolve.  ``rtol = 0`` merges exactly equal poles only.
+
+    Returns
+    -------
+    A : ndarray, shape (n, n)
+    B : ndarray, shape (n, 2)
+    Cq, Cv : ndarray, shape (2, n)
+        ``q = Cq x`` and ``q' = Cv x``; ``n`` is 2 plus the number of rate states (at most
+        6).
+    rate_state : ndarray of int, shape (2,)
+        Per output, the index of the rate state that carries an initial rate ``q_i'(0)``
+        (the state of ``P_ii``, or of the row's only rate state; -1 for a row without rate
+        states, whose output cannot move).
+
+    Raises
+    ------
+    TypeError
+        If ``model`` is not a :class:`MimoIntegratorLag`.
+    ValueError
+        If ``rtol`` is not in [0, 1).
     """
-    A = np.zeros((6, 6))
-    B = np.zeros((6, 2))
-    Cq = np.zeros((2, 6))
-    Cv = np.zeros((2, 6))
+    model = _check_model(model)
+    rtol = _check_rtol(rtol)
+    rates = []  # (row, pole, gains per input, carries the row's initial rate)
     for i in range(2):
-        Cq[i, i] = 1.0
+        b1, b2 = model.b[i]
+        a_row = model.a[i]
+        if not np.any(a_row != 0):
+            continue
+        if np.all(a_row != 0) and abs(b1 - b2) <= rtol * max(abs(b1), abs(b2)):
+            rates.append((i, 0.5 * (b1 + b2), a_row.copy(), True))  # one pole for the row
+            continue
         for j in range(2):
-            k = 2 + 2 * i + j
-            A[i, k] = 1.0
-            A[k, k] = -model.b[i, j]
-            B[k, j] = model.a[i, j]
-            Cv[i, k] = 1.0
-    return A, B, Cq, Cv
+            if a_row[j] != 0:
+                gains = np.zeros(2)
+                gains[j] = a_row[j]
+                rates.append((i, model.b[i, j], gains, j == i or a_row[i] == 0))
+    n = 2 + len(rates)
+    A = np.zeros((n, n))
+    B = np.zeros((n, 2))
+    Cq = np.zeros((2, n))
+    Cv = np.zeros((2, n))
+    Cq[0, 0] = Cq[1, 1] = 1.0
+    rate_state = np.full(2, -1)
+    for k, (i, b, gains, carries) in enumerate(rates, start=2):
+        A[i, k] = 1.0
+        A[k, k] = -b
+        B[k] = gains
+        Cv[i, k] = 1.0
+        if carries:
+            rate_state[i] = k
+    return A, B, Cq, Cv, rate_state
 
 
 def _closed_loop_matrix(A, B, Cq, Cv, kp, kd):
@@ -1104,7 +1357,7 @@ def _check_model(model, name="model"):
     return model
 
 
-def closed_loop_poles(model, kp, kd):
+def closed_loop_poles(model, kp, kd, rtol=POLE_MERGE_RTOL):
     """Poles of the linear plant under diagonal PD control, ``u = Kp (r - q) + Kd (r' - q')``.
 
     Parameters
@@ -1115,47 +1368,26 @@ def closed_loop_poles(model, kp, kd):
         Proportional gains in N·m/rad (joint 1, joint 2), positive.
     kd : array_like, shape (2,)
         Derivative gains in N·m·s/rad, positive.
+    rtol : float
+        Relative tolerance below which the two poles of a row are one
+        (:func:`minimal_loop_matrices`).
 
     Returns
     -------
     ndarray, complex
-        Closed-loop poles in rad/s of a realisation without hidden modes: an element with
-        ``a_ij = 0`` contributes no state, and the two elements of a row with the same pole
-        (``|b_i1 - b_i2| <= 1e-9 max(1, |b|)``) share one.  Otherwise there are six.  The
-        loop is stable when all real parts are negative.
+        Closed-loop poles in rad/s of the realisation of :func:`minimal_loop_matrices`,
+        which has no hidden modes: an element with ``a_ij = 0`` contributes no state, and
+        the two elements of a row with (relatively) equal poles share one.  Otherwise there
+        are six.  The loop is stable when all real parts are negative.
 
     Raises
     ------
     ValueError
-        For gains that are not two finite positive numbers each.
+        For gains that are not two finite positive numbers each, or a bad ``rtol``.
     """
     model = _check_model(model)
     kp, kd = _check_gains(kp, kd)
-    # states: q1, q2, then one rate per distinct (row, pole) with a non-zero gain
-    rates = []  # (row, pole, gains per input)
-    for i in range(2):
-        b1, b2 = model.b[i]
-        a_row = model.a[i]
-        if abs(b1 - b2) <= 1e-9 * max(1.0, abs(b1), abs(b2)):
-            if np.any(a_row != 0):
-                rates.append((i, b1, a_row.copy()))
-            continue
-        for j in range(2):
-            if a_row[j] != 0:
-                gains = np.zeros(2)
-                gains[j] = a_row[j]
-                rates.append((i, model.b[i, j], gains))
-    n = 2 + len(rates)
-    A = np.zeros((n, n))
-    B = np.zeros((n, 2))
-    Cq = np.zeros((2, n))
-    Cv = np.zeros((2, n))
-    Cq[0, 0] = Cq[1, 1] = 1.0
-    for k, (i, b, gains) in enumerate(rates, start=2):
-        A[i, k] = 1.0
-        A[k, k] = -b
-        B[k] = gains
-        Cv[i, k] = 1.0
+    A, B, Cq, Cv, _ = minimal_loop_matrices(model, rtol)
     return np.linalg.eigvals(_closed_loop_matrix(A, B, Cq, Cv, kp, kd))
 
 
@@ -1255,15 +1487,50 @@ def _reference(trajectory):
     return t, h, *arrays
 
 
+def _check_state(value, name, default):
+    if value is None:
+        return np.array(default, dtype=float)
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (2,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be two finite numbers (joint 1, joint 2) or None, "
+                         f"got {value!r}")
+    return arr
+
+
+def _padded_loops(models, kp, kd, rtol):
+    """Closed-loop ``A`` (K, 6, 6) and ``B`` (K, 6, 2) of every model, and per model the
+    rate states that carry the initial rates; realisations of fewer than six states are
+    padded with states that nothing drives and nothing reads."""
+    A_cl = np.zeros((len(models), 6, 6))
+    B_all = np.zeros((len(models), 6, 2))
+    rate_states = []
+    for k, m in enumerate(models):
+        A, B, Cq, Cv, rs = minimal_loop_matrices(m, rtol)
+        n = A.shape[0]
+        A_cl[k, :n, :n] = _closed_loop_matrix(A, B, Cq, Cv, kp, kd)
+        B_all[k, :n] = B
+        rate_states.append(rs)
+    return A_cl, B_all, rate_states
+
+
+def _initial_rates(x0, rate_state, qd0, name):
+    for i in range(2):
+        if rate_state[i] >= 0:
+            x0[rate_state[i]] = qd0[i]
+        elif qd0[i] != 0:
+            raise ValueError(f"{name} has no path to output {i + 1} (a_{i + 1}1 = a_{i + 1}2 "
+                             f"= 0), so it cannot start with the rate qd0[{i}] = {qd0[i]:g}")
+
+
 def closed_loop_validation(plant, models, trajectory, kp, kd, method="DOP853", rtol=1e-8,
-                           atol=1e-10):
+                           atol=1e-10, q0=None, qd0=None, merge_rtol=POLE_MERGE_RTOL):
     """Track a reference with diagonal PD control on the truth and on linear models.
 
     The truth is driven by ``tau = G(q) + Kp (r - q) + Kd (r' - q')`` (gravity compensated,
     so the PD part is the input ``u = tau - G(q)`` of the identification), every linear
-    2 × 2 model by ``u = Kp (r - q) + Kd (r' - q')``.  All loops start at ``q = r(0)``,
-    ``q' = r'(0)``.  The tracking errors ``e = r - q`` are compared at the samples of the
-    trajectory.
+    2 × 2 model by ``u = Kp (r - q) + Kd (r' - q')``.  All loops start from the same state
+    ``q(0) = q0``, ``q'(0) = qd0`` (by default on the reference, ``r(0)``, ``r'(0)``).  The
+    tracking errors ``e = r - q`` are compared at the samples of the trajectory.
 
     Parameters
     ----------
@@ -1276,7 +1543,8 @@ def closed_loop_validation(plant, models, trajectory, kp, kd, method="DOP853", r
     models : dict
         Name -> :class:`MimoIntegratorLag`, at least one.
     trajectory : qftlab.paths.Trajectory
-        Reference ``r`` with rates and accelerations, uniformly sampled.
+        Reference ``r`` with rates and accelerations, uniformly sampled; it need not start
+        at rest.
     kp : array_like, shape (2,)
         Proportional gains in N·m/rad, positive (e.g. from :func:`pd_gains`).
     kd : array_like, shape (2,)
@@ -1284,6 +1552,15 @@ def closed_loop_validation(plant, models, trajectory, kp, kd, method="DOP853", r
     method, rtol, atol :
         Integrator of the truth (``solve_ivp`` method and tolerances).  The default explicit
         ``"DOP853"`` suits loops of moderate bandwidth; use ``"Radau"`` for stiff loops.
+    q0 : array_like, shape (2,), optional
+        Initial joint angles in rad of every loop; default ``r(0)``.
+    qd0 : array_like, shape (2,), optional
+        Initial joint rates in rad/s of every loop; default ``r'(0)``.  In a linear model
+        the initial rate of output i is carried by the rate state of ``P_ii`` (the row's
+        common rate state when its two poles are one); with ``b_i1 != b_i2`` this is a
+        convention, since ``q'(0)`` does not fix how the rate splits between the elements.
+    merge_rtol : float
+        Realisation of the linear models and their poles: :func:`minimal_loop_matrices`.
 
     Returns
     -------
@@ -1295,7 +1572,8 @@ def closed_loop_validation(plant, models, trajectory, kp, kd, method="DOP853", r
     ------
     ValueError
         For gains that are not two finite positive numbers each, an empty ``models``, a
-        trajectory that is not uniformly sampled or has wrong shapes.
+        trajectory that is not uniformly sampled or has wrong shapes, a bad ``q0``/``qd0``,
+        or an initial rate for an output that a model cannot move.
     TypeError
         For a ``plant`` or a model of the wrong type.
     qftlab.simulate.SimulationError
@@ -1304,11 +1582,12 @@ def closed_loop_validation(plant, models, trajectory, kp, kd, method="DOP853", r
     Notes
     -----
     The linear models are simulated together and exactly for the same cubic Hermite
-    reference (a cubic-hold discretisation of the six-state closed loop of each model, then
-    a vectorised doubling scan over the samples, no loop over time), so the linear and the
-    true loops differ only by the plant and the truth's integration tolerance.
-    A linear closed loop that is unstable is simulated as it is (its error grows); the
-    ``stable`` column of the table flags it.
+    reference (a cubic-hold discretisation of each model's closed loop, then a vectorised
+    doubling scan over the samples, no loop over time), so the linear and the true loops
+    differ only by the plant and the truth's integration tolerance.  Each model is
+    realised without near-cancelled modes (:func:`minimal_loop_matrices`), the same
+    realisation whose poles are reported.  A linear closed loop that is unstable is
+    simulated as it is (its error grows); the ``stable`` column of the table flags it.
     """
     kp, kd = _check_gains(kp, kd)
     if not isinstance(models, dict) or not models:
@@ -1316,23 +1595,22 @@ def closed_loop_validation(plant, models, trajectory, kp, kd, method="DOP853", r
     for name, model in models.items():
         _check_model(model, f"models[{name!r}]")
     t, h, r, rd, rdd = _reference(trajectory)
-    q0, qd0 = r[0], rd[0]
+    q0 = _check_state(q0, "q0", r[0])
+    qd0 = _check_state(qd0, "qd0", rd[0])
     w = kp * (r - q0) + kd * rd  # (N, 2), the reference part of the PD law, and its rate
     wd = kp * rd + kd * rdd
     r_of = CubicHermiteSpline(t, r, rd, axis=0)
     rd_of = CubicHermiteSpline(t, rd, rdd, axis=0)
 
-    # the linear models, all at once
-    mats = [_loop_matrices(m) for m in models.values()]
-    A_cl = np.stack([_closed_loop_matrix(A, B, Cq, Cv, kp, kd) for A, B, Cq, Cv in mats])
-    B_all = np.stack([B for _, B, _, _ in mats])
-    x0 = np.zeros((len(mats), 6))
-    x0[:, 2] = qd0[0]  # initial rates carried by the diagonal elements
-    x0[:, 5] = qd0[1]
-    x = _simulate_lti(A_cl, B_all, h, np.broadcast_to(w, (len(mats), *w.shape)), x0,
-                      wd=np.broadcast_to(wd, (len(mats), *wd.shape)))
+    # the linear models, all at once; states relative to q0
+    A_cl, B_all, rate_states = _padded_loops(models.values(), kp, kd, merge_rtol)
+    x0 = np.zeros((len(models), 6))
+    for k, (name, rs) in enumerate(zip(models, rate_states, strict=True)):
+        _initial_rates(x0[k], rs, qd0, f"models[{name!r}]")
+    x = _simulate_lti(A_cl, B_all, h, np.broadcast_to(w, (len(models), *w.shape)), x0,
+                      wd=np.broadcast_to(wd, (len(models), *wd.shape)))
     e_models = {name: r - q0 - x[k, :, :2] for k, name in enumerate(models)}
-    poles = {name: closed_loop_poles(m, kp, kd) for name, m in models.items()}
+    poles = {name: closed_loop_poles(m, kp, kd, merge_rtol) for name, m in models.items()}
 
     # the truth
     if isinstance(plant, TwoLinkArm):
@@ -1343,14 +1621,14 @@ def closed_loop_validation(plant, models, trajectory, kp, kd, method="DOP853", r
                        rtol=rtol, atol=atol)
         q_truth = out[["q1", "q2"]].to_numpy()
     elif isinstance(plant, MimoIntegratorLag):
-        A, B, Cq, Cv = _loop_matrices(plant)
+        A, B, Cq, Cv, rs = minimal_loop_matrices(plant, merge_rtol)
 
         def rhs(tt, z):
             u = kp * (r_of(tt) - q0 - Cq @ z) + kd * (rd_of(tt) - Cv @ z)
             return A @ z + B @ u
 
-        z0 = np.zeros(6)
-        z0[2], z0[5] = qd0
+        z0 = np.zeros(A.shape[0])
+        _initial_rates(z0, rs, qd0, "plant")
         sol = solve_ivp(rhs, (t[0], t[-1]), z0, method=method, t_eval=t, rtol=rtol, atol=atol)
         if sol.status != 0:
             raise SimulationError(f"the linear truth could not be integrated: {sol.message}")

@@ -13,9 +13,11 @@ from pathlib import Path
 import control
 import numpy as np
 
+from . import _validate as V
 from . import io
+from .controllers import PID
 
-__all__ = ["ElementInterval", "PID", "Paper", "load"]
+__all__ = ["ElementInterval", "PID", "Paper", "eq6_coriolis", "load"]
 
 
 @dataclass(frozen=True)
@@ -37,23 +39,25 @@ class ElementInterval:
     b: tuple[float, float]
     note: str = ""
 
+    def __post_init__(self):
+        V.string(self.name, "name")
+        V.string(self.note, "note", empty=True)
+        for label in ("a", "b"):
+            v = V.real_array(getattr(self, label), label, what="an interval (lo, hi)")
+            if v.shape != (2,):
+                raise ValueError(f"{label} must be an interval (lo, hi), got shape {v.shape}")
+            if v[0] > v[1]:
+                raise ValueError(f"{label} is reversed: {tuple(v)}; give it as (lo, hi)")
+            object.__setattr__(self, label, (float(v[0]), float(v[1])))
+
     @property
     def nominal(self) -> dict[str, float]:
-        """Box centre, a convenient nominal member."""
+        """Box centre ``{"a": (a_lo + a_hi)/2, "b": (b_lo + b_hi)/2}``.
+
+        The default nominal member of :meth:`qftlab.plant.ParametricPlant.from_element`
+        (and of :class:`qftlab.plant.ParametricPlant` in general).
+        """
         return {"a": 0.5 * (self.a[0] + self.a[1]), "b": 0.5 * (self.b[0] + self.b[1])}
-
-
-@dataclass(frozen=True)
-class PID:
-    """Ideal PID ``kp + ki/s + kd s`` (eq. 9); gains in N·m/rad, N·m/(rad·s), N·m·s/rad."""
-
-    kp: float
-    ki: float
-    kd: float
-
-    def tf(self) -> control.TransferFunction:
-        """The controller as ``(kd s² + kp s + ki)/s``."""
-        return control.tf([self.kd, self.kp, self.ki], [1.0, 0.0])
 
 
 @dataclass(frozen=True)
@@ -75,6 +79,7 @@ class Paper:
 
     def prefilter_tf(self, joint: int) -> control.TransferFunction:
         """Published prefilter ``F_joint = 1/((s/p1 + 1)(s/p2 + 1))``."""
+        joint = V.integer(joint, "joint")
         if joint not in self.prefilters:
             raise ValueError(f"joint must be one of {sorted(self.prefilters)}, got {joint!r}")
         p1, p2 = self.prefilters[joint]
@@ -93,6 +98,8 @@ def load(path: str | Path | None = None) -> Paper:
     -------
     Paper
     """
+    if path is not None and not isinstance(path, (str, Path)):
+        raise TypeError(f"path must be a str or pathlib.Path, got {type(path).__name__}")
     path = Path(path) if path is not None else io.data_path("paper.json")
     raw = json.loads(Path(path).read_text(encoding="utf-8"))
     robot = {k: float(raw["robot"][k]) for k in ("m1", "m2", "l1", "l2", "g")}
@@ -128,3 +135,40 @@ def load(path: str | Path | None = None) -> Paper:
         nonlinear_analysis=raw["nonlinear_analysis"],
         notes=notes,
     )
+
+
+def eq6_coriolis(arm, q, qd) -> np.ndarray:
+    """The Coriolis/centrifugal matrix ``C(q, q')`` as the paper prints it (eq. 6).
+
+    The extracted text garbles eq. 6; read from its ``(1/2) m2 l1 l2 q' sin q2`` entries,
+    with ``h = m2 l1 l2 sin(q2) / 2``::
+
+        C = [[-2 h q2', -h q2'],
+             [  h q1',    0   ]]
+
+    Its product ``C q'`` is the Coriolis torque of eq. 8, the same as that of
+    :meth:`qftlab.robot.TwoLinkArm.coriolis` (the Christoffel-symbol matrix); the two
+    matrices differ by ``h [[q2', -q1'], [0, 0]]``, which maps ``q'`` to zero.  Unlike the
+    Christoffel choice, ``dM/dt - 2C`` is not skew-symmetric for this one.
+
+    Parameters
+    ----------
+    arm : qftlab.robot.TwoLinkArm
+        Supplies ``m2``, ``l1``, ``l2`` (kg, m).
+    q, qd : array_like, shape (..., 2)
+        Joint angles in rad and rates in rad/s (broadcast together).
+
+    Returns
+    -------
+    ndarray, shape (..., 2, 2)
+        ``C`` in kg·m²/s, so that ``C q'`` is in N·m.
+    """
+    from .robot import _joint_arrays
+
+    if not all(hasattr(arm, a) for a in ("m2", "l1", "l2")):
+        raise TypeError(f"arm must be a qftlab.robot.TwoLinkArm, got {type(arm).__name__}")
+    q, qd = _joint_arrays(q=q, qd=qd)
+    h = 0.5 * arm.m2 * arm.l1 * arm.l2 * np.sin(q[..., 1])
+    h, w1, w2 = np.broadcast_arrays(h, qd[..., 0], qd[..., 1])
+    return np.stack([np.stack([-2 * h * w2, -h * w2], -1),
+                     np.stack([h * w1, np.zeros_like(h)], -1)], -2)
