@@ -92,3 +92,49 @@ def test_bounds_have_the_expected_shape():
     np.testing.assert_array_equal(trk.active, [True] * 5 + [False] * 2)
     assert np.isneginf(trk.lo[0, :, 0]).all()
     assert both.feasible
+
+
+
+@pytest.mark.parametrize("target_db", [-0.5, 0.5])
+def test_bounds_are_sharp_at_the_loop_phase(target_db):
+    """The opposite of the check above, which bounds that are too loose would also pass.
+
+    At every design frequency where a bound exists at the loop's phase, the loop's gain is
+    moved so that its nominal point lies 0.5 dB inside the forbidden set (``target_db``
+    −0.5) or 0.5 dB outside it (+0.5). ``check_loop`` must give that margin, and a
+    brute-force evaluation of the moved loop on a dense 181 × 181 grid of the (k, a) box,
+    independent of the engine, must find the specification broken inside and met outside.
+    Catches a bound that is too conservative (inside: the spec still holds) or too loose
+    (outside: it is already broken) by more than 0.5 dB: e.g. a tracking bound built for
+    the spread λ² instead of λ, or a stability bound for μ = 1.3 instead of 1.2. The dense
+    41-per-edge template is used: the manual's 14-plant template leaves gaps between its
+    members' stability bands at 100 rad/s (notebook 04 shows them).
+    """
+    from qftlab import analysis
+
+    tpl, stab, trk, both = case(plant().edges(41))
+    moved = analysis.shift_to_margin(both, nominal_loop(), target_db)
+    bounded = np.isfinite(moved["shift_db"]).to_numpy()
+    assert bounded.sum() == 6  # every frequency but 15 rad/s (nothing forbidden at its phase)
+    np.testing.assert_allclose(moved["shifted_margin_db"][bounded], target_db, atol=1e-6)
+    w = np.array(W)
+    k, a = (x.ravel() for x in np.meshgrid(np.linspace(1, 10, 181), np.linspace(1, 10, 181)))
+    s = 1j * w[:, None]
+    Gw = np.asarray(G(1j * w)).ravel()[:, None]
+    lam = np.abs(np.asarray(TU(1j * w)).ravel() / np.asarray(TL(1j * w)).ravel())
+    L0 = np.asarray(nominal_loop()(1j * w)).ravel()
+    for i in np.nonzero(bounded)[0]:
+        gain = 10.0 ** (moved["shift_db"].iloc[i] / 20.0)
+        per_spec = {name: bd.check_loop(b, L0 * gain)["margin_db"].iloc[i]
+                    for name, b in (("stability", stab), ("tracking", trk))}
+        L = gain * Gw[i] * k * a / (s[i] * (s[i] + a))
+        T = np.abs(L / (1.0 + L))
+        value = {"stability": T.max() / 1.2, "tracking": T.max() / T.min() / lam[i]}
+        # the spec whose bound is nearest decides; the others are met with room
+        nearest = min(per_spec, key=lambda name: abs(per_spec[name] - target_db))
+        assert per_spec[nearest] == pytest.approx(target_db, abs=1e-6)
+        if target_db < 0:
+            assert value[nearest] > 1.0, (w[i], nearest, value)
+        else:
+            assert max(value[n] for n, m in per_spec.items() if np.isfinite(m)) <= 1.0, (
+                w[i], value)

@@ -4,6 +4,7 @@ Compute lives elsewhere; every function here takes data, draws it on ``ax`` (a n
 when ``ax`` is None), and returns the figure objects. Nothing here calls ``plt.show()``.
 """
 
+from .analysis import *  # noqa: F401,F403
 from .identification import *  # noqa: F401,F403
 from .nichols import *  # noqa: F401,F403
 from .style import *  # noqa: F401,F403
