@@ -26,14 +26,33 @@ from .io import REPO_ROOT
 __all__ = ["find_notebooks", "execute_notebook", "main"]
 
 
+def _prefix(name: str) -> str:
+    """``"04b"`` of ``"04b-mimo.ipynb"``; ``""`` when the name is not ``NN[x]-*``."""
+    head = name.split("-", 1)[0]
+    digits = head.rstrip("abcdefghijklmnopqrstuvwxyz")
+    ok = "-" in name and len(digits) == 2 and digits.isdigit() and len(head) <= 3
+    return head if ok else ""
+
+
+def _normalise(prefix: str) -> str:
+    """``"4b"`` -> ``"04b"``, ``"3"`` -> ``"03"``."""
+    p = str(prefix).strip().lower()
+    letters = p.lstrip("0123456789")
+    return p[: len(p) - len(letters)].zfill(2) + letters
+
+
 def find_notebooks(folder: Path, only=None) -> list[Path]:
-    """The numbered notebooks ``NN-*.ipynb`` of ``folder`` in order, filtered by ``only``.
+    """The numbered notebooks ``NN-*.ipynb`` (and ``NNx-*.ipynb``) of ``folder`` in order.
+
+    A letter after the number marks a companion notebook run right after its number:
+    ``04-bounds``, ``04b-mimo``, ``05-...``.
 
     Parameters
     ----------
     folder : pathlib.Path
     only : sequence of str, optional
-        Number prefixes such as ``["03", "04"]`` (``"3"`` is read as ``"03"``).
+        Prefixes such as ``["03", "04", "04b"]`` (``"3"`` is read as ``"03"``); ``"04"``
+        selects ``04-*`` only, not ``04b-*``.
 
     Raises
     ------
@@ -45,17 +64,17 @@ def find_notebooks(folder: Path, only=None) -> list[Path]:
         raise ValueError(
             f"notebook folder {folder} does not exist; pass --dir with the right path"
         )
-    books = sorted(p for p in folder.glob("[0-9][0-9]-*.ipynb"))
+    books = sorted(p for p in folder.glob("[0-9][0-9]*-*.ipynb") if _prefix(p.name))
     if not only:
         return books
-    wanted = [str(o).zfill(2) for o in only]
-    missing = [w for w in wanted if not any(p.name.startswith(w + "-") for p in books)]
+    wanted = [_normalise(o) for o in only]
+    missing = [w for w in wanted if not any(_prefix(p.name) == w for p in books)]
     if missing:
         names = ", ".join(p.name for p in books) or "none"
         raise ValueError(
             f"--only {' '.join(missing)} matches no notebook in {folder} (have: {names})"
         )
-    return [p for p in books if p.name[:2] in wanted]
+    return [p for p in books if _prefix(p.name) in wanted]
 
 
 def execute_notebook(path: Path, timeout: float = 600.0, kernel_name: str = "python3") -> float:

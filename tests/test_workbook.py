@@ -54,3 +54,22 @@ def test_command_line_entry_point(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "qftlab.workbook", "--dir", str(tmp_path), "--only", "09"],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "matches no notebook" in bad.stderr
+
+
+def test_find_notebooks_companion_letter(tmp_path):
+    """A companion ``04b-*`` runs right after ``04-*`` and is selected by ``--only 04b``.
+
+    Fails if the glob drops ``04b-mimo.ipynb`` (``[0-9][0-9]-*``), if ``--only 04`` also picks
+    the companion (a prefix test without the dash), or if ``"4b"`` is not padded to ``"04b"``.
+    """
+    for name in ("05-e.ipynb", "04b-mimo.ipynb", "04-bounds.ipynb", "03-t.ipynb", "4-x.ipynb",
+                 "04bb-x.ipynb"):
+        make_notebook(tmp_path / name, "1")
+    names = [p.name for p in workbook.find_notebooks(tmp_path)]
+    assert names == ["03-t.ipynb", "04-bounds.ipynb", "04b-mimo.ipynb", "05-e.ipynb"]
+    assert [p.name for p in workbook.find_notebooks(tmp_path, ["04"])] == ["04-bounds.ipynb"]
+    assert [p.name for p in workbook.find_notebooks(tmp_path, ["4b"])] == ["04b-mimo.ipynb"]
+    assert [p.name for p in workbook.find_notebooks(tmp_path, ["04b", "05"])] == [
+        "04b-mimo.ipynb", "05-e.ipynb"]
+    with pytest.raises(ValueError, match="--only 04c"):
+        workbook.find_notebooks(tmp_path, ["04c"])
