@@ -1,0 +1,299 @@
+"""Controllers and prefilters of the paper (eq. 9–11) as small value objects.
+
+* :class:`PID` — the ideal PID ``G(s) = kp + ki/s + kd s`` (eq. 9).
+* :class:`LagLead` — the lag-lead compensator (eq. 10, in the reading of the paper notes)::
+
+      G(s) = K a (s + 1/T1)(s + 1/T2) / ((s + a/T1)(s + 1/(a T2)))
+
+  a lead pair (zero ``1/T1``, pole ``a/T1``) and a lag pair (zero ``1/T2``, pole
+  ``1/(a T2)``). As ``a → ∞`` it tends to ``K T1 (s + 1/T1)(s + 1/T2)/s`` (eq. 11), the PID
+  with ``kp = K (T1 + T2)/T2``, ``ki = K/T2``, ``kd = K T1`` (:meth:`LagLead.pid_limit`,
+  and back with :meth:`PID.as_lag_lead`). One zero only gives the PI (``T1 = 0``: no lead
+  pair) or the PD (``T2 = inf``: no lag pair).
+* :class:`Prefilter` — ``F(s) = 1/((s/p1 + 1)(s/p2 + 1))``.
+
+Each has a vectorised :meth:`freqresp` (``omega`` in rad/s → complex array of the same
+shape), ``__call__(s)`` at complex ``s`` (so it can be passed wherever a loop function of
+``s`` is accepted), :meth:`tf` (a ``control.TransferFunction``) and a JSON round trip
+(:meth:`to_dict` / :func:`from_dict`).
+
+The ideal PID is improper (its derivative term grows without limit). No derivative filter
+is needed to simulate it on the arm: the joint rate is a measured state, so the derivative
+of the tracking error ``e = r − q`` is formed exactly as ``ṙ − q̇`` (with ``ṙ`` from the
+prefilter's state), never by differentiating a signal numerically.
+
+Units for the arm: torque per joint angle, so ``kp`` in N·m/rad, ``ki`` in N·m/(rad·s),
+``kd`` in N·m·s/rad; ``K`` in N·m/rad, ``T1``, ``T2`` in s; poles ``p1``, ``p2`` in rad/s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import control
+import numpy as np
+
+__all__ = ["PID", "LagLead", "Prefilter", "from_dict"]
+
+
+def _finite(name: str, value, *, positive=False, nonnegative=False, allow_inf=False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
+    v = float(value)
+    if math.isnan(v) or (math.isinf(v) and not allow_inf):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    if positive and not v > 0:
+        raise ValueError(f"{name} must be > 0, got {value!r}")
+    if nonnegative and not v >= 0:
+        raise ValueError(f"{name} must be >= 0, got {value!r}")
+    return v
+
+
+def _omega(omega) -> np.ndarray:
+    w = np.asarray(omega, dtype=float)
+    if not np.all(np.isfinite(w)) or np.any(w < 0):
+        raise ValueError("omega must hold finite frequencies >= 0 (rad/s)")
+    return w
+
+
+@dataclass(frozen=True)
+class PID:
+    """Ideal PID ``G(s) = kp + ki/s + kd s`` (eq. 9).
+
+    Parameters
+    ----------
+    kp : float
+        Proportional gain (N·m/rad for the arm), ``>= 0``.
+    ki : float
+        Integral gain (N·m/(rad·s)), ``>= 0``; 0 gives a PD.
+    kd : float
+        Derivative gain (N·m·s/rad), ``>= 0``; 0 gives a PI.
+
+    Notes
+    -----
+    No derivative filter is needed in simulation: the joint rate is a measured state, so
+    the derivative of the error is exact (see the module notes).
+    """
+
+    kp: float
+    ki: float = 0.0
+    kd: float = 0.0
+
+    def __post_init__(self):
+        for name in ("kp", "ki", "kd"):
+            object.__setattr__(self, name, _finite(name, getattr(self, name), nonnegative=True))
+        if self.kp == self.ki == self.kd == 0:
+            raise ValueError("a PID needs at least one non-zero gain (kp, ki or kd)")
+
+    @classmethod
+    def pi(cls, kp: float, ki: float) -> PID:
+        """The PI ``kp + ki/s`` (one zero, at ``ki/kp``, and the pole at the origin)."""
+        return cls(kp, ki, 0.0)
+
+    @classmethod
+    def pd(cls, kp: float, kd: float) -> PID:
+        """The PD ``kp + kd s`` (one zero, at ``kp/kd``, no integrator)."""
+        return cls(kp, 0.0, kd)
+
+    def __call__(self, s):
+        s = np.asarray(s, dtype=complex)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return self.kp + self.ki / s + self.kd * s
+
+    def freqresp(self, omega) -> np.ndarray:
+        """Complex response ``G(jω)``, same shape as ``omega`` (rad/s)."""
+        return self(1j * _omega(omega))
+
+    def tf(self) -> control.TransferFunction:
+        """The controller as ``(kd s² + kp s + ki)/s`` (``kd s + kp`` for a PD)."""
+        if self.ki == 0:
+            return control.tf([self.kd, self.kp], [1.0])
+        return control.tf([self.kd, self.kp, self.ki], [1.0, 0.0])
+
+    @property
+    def high_frequency_gain(self) -> float:
+        """``lim |G(jω)|/ω = kd`` as ω → ∞ (N·m·s/rad)."""
+        return self.kd
+
+    def as_lag_lead(self, a: float = math.inf) -> LagLead:
+        """The lag-lead whose eq. 11 limit is this PID (``a`` as given; default ``inf``).
+
+        Inverts ``kp = K (T1 + T2)/T2``, ``ki = K/T2``, ``kd = K T1`` with the faster zero
+        as the lead zero (``T1 <= T2``). A PI gives ``T1 = 0``, a PD ``T2 = inf``.
+
+        Raises
+        ------
+        ValueError
+            If the PID's zeros are complex (``kp² < 4 kd ki``): eq. 10 has real zeros only.
+        """
+        kp, ki, kd = self.kp, self.ki, self.kd
+        if kd == 0 and ki == 0:
+            return LagLead(kp, 0.0, math.inf, a)
+        if kd == 0:  # PI: kp (s + ki/kp)/s
+            return LagLead(kp, 0.0, kp / ki, a)
+        if ki == 0:  # PD: kp + kd s = kp (T1 s + 1)
+            if kp == 0:
+                raise ValueError("a pure derivative kd·s has no lag-lead form (its zero is at 0)")
+            return LagLead(kp, kd / kp, math.inf, a)
+        disc = kp * kp - 4.0 * kd * ki
+        if disc < 0:
+            raise ValueError(
+                f"the PID's zeros are complex (kp² = {kp * kp:.4g} < 4 kd ki = "
+                f"{4 * kd * ki:.4g}); the lag-lead of eq. 10 has real zeros only"
+            )
+        r = math.sqrt(disc)
+        # roots of kd s² + kp s + ki, computed without cancellation
+        z_fast = (kp + r) / (2.0 * kd)
+        z_slow = ki / (kd * z_fast)
+        T1, T2 = 1.0 / z_fast, 1.0 / z_slow
+        return LagLead(kd / T1, T1, T2, a)
+
+    def to_dict(self) -> dict:
+        return {"type": "PID", **asdict(self)}
+
+
+@dataclass(frozen=True)
+class LagLead:
+    """Lag-lead compensator of eq. 10 and its PID limit (eq. 11).
+
+    ``G(s) = K a (s + 1/T1)(s + 1/T2) / ((s + a/T1)(s + 1/(a T2)))``
+
+    Parameters
+    ----------
+    K : float
+        Gain (N·m/rad), ``> 0``; the low/mid-frequency gain between the lag and lead pairs.
+    T1 : float
+        Lead time constant (s), ``>= 0``; the lead zero is at ``1/T1`` rad/s, its pole at
+        ``a/T1``. ``T1 = 0`` removes the lead pair (PI limit).
+    T2 : float
+        Lag time constant (s), ``> 0`` or ``inf``; the lag zero is at ``1/T2``, its pole
+        at ``1/(a T2)``. ``T2 = inf`` removes the lag pair (PD limit).
+    a : float
+        Pole/zero separation, ``> 1`` or ``inf`` (``inf`` is the PID of eq. 11 itself).
+    """
+
+    K: float
+    T1: float
+    T2: float
+    a: float = math.inf
+
+    def __post_init__(self):
+        object.__setattr__(self, "K", _finite("K", self.K, positive=True))
+        object.__setattr__(self, "T1", _finite("T1", self.T1, nonnegative=True))
+        object.__setattr__(self, "T2", _finite("T2", self.T2, positive=True, allow_inf=True))
+        a = _finite("a", self.a, positive=True, allow_inf=True)
+        if not a > 1:
+            raise ValueError(f"a must be > 1 (pole beyond zero), got {self.a!r}")
+        object.__setattr__(self, "a", a)
+
+    @property
+    def is_pid(self) -> bool:
+        return math.isinf(self.a)
+
+    def pid_limit(self) -> PID:
+        """The ``a → ∞`` limit (eq. 11): ``kp = K (T1+T2)/T2``, ``ki = K/T2``, ``kd = K T1``."""
+        K, T1, T2 = self.K, self.T1, self.T2
+        if math.isinf(T2):
+            return PID(K, 0.0, K * T1)
+        return PID(K * (T1 + T2) / T2, K / T2, K * T1)
+
+    def __call__(self, s):
+        s = np.asarray(s, dtype=complex)
+        if self.is_pid:
+            return self.pid_limit()(s)
+        K, T1, T2, a = self.K, self.T1, self.T2, self.a
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # written in time-constant form so that T1 = 0 and T2 = inf need no special case
+            lead = (T1 * s + 1.0) / (T1 * s / a + 1.0)
+            if math.isinf(T2):
+                lag = np.ones_like(s)
+            else:
+                lag = a * (T2 * s + 1.0) / (a * T2 * s + 1.0)
+        return K * lead * lag
+
+    def freqresp(self, omega) -> np.ndarray:
+        """Complex response ``G(jω)``, same shape as ``omega`` (rad/s)."""
+        return self(1j * _omega(omega))
+
+    def tf(self) -> control.TransferFunction:
+        """``control.TransferFunction`` (the PID's, improper, when ``a = inf``)."""
+        if self.is_pid:
+            return self.pid_limit().tf()
+        K, T1, T2, a = self.K, self.T1, self.T2, self.a
+        num = [K * T1, K]
+        den = [T1 / a, 1.0]
+        if not math.isinf(T2):
+            num = np.polymul(num, [a * T2, a])
+            den = np.polymul(den, [a * T2, 1.0])
+        return control.tf(np.trim_zeros(np.asarray(num, float), "f"),
+                          np.trim_zeros(np.asarray(den, float), "f"))
+
+    @property
+    def high_frequency_gain(self) -> float:
+        """``kd`` of the PID limit; for finite ``a`` the controller's gain tends to ``K a``."""
+        return self.K * self.T1 if self.is_pid else self.K * self.a
+
+    def to_dict(self) -> dict:
+        return {"type": "LagLead", "K": self.K, "T1": self.T1,
+                "T2": None if math.isinf(self.T2) else self.T2,
+                "a": None if math.isinf(self.a) else self.a}
+
+
+@dataclass(frozen=True)
+class Prefilter:
+    """Prefilter ``F(s) = 1/((s/p1 + 1)(s/p2 + 1))`` with real poles in rad/s.
+
+    Parameters
+    ----------
+    p1, p2 : float
+        Pole frequencies (rad/s), ``> 0``; ``p2 = inf`` gives a first-order prefilter.
+    """
+
+    p1: float
+    p2: float = math.inf
+
+    def __post_init__(self):
+        object.__setattr__(self, "p1", _finite("p1", self.p1, positive=True))
+        object.__setattr__(self, "p2", _finite("p2", self.p2, positive=True, allow_inf=True))
+
+    def __call__(self, s):
+        s = np.asarray(s, dtype=complex)
+        return 1.0 / ((s / self.p1 + 1.0) * (s / self.p2 + 1.0))
+
+    def freqresp(self, omega) -> np.ndarray:
+        """Complex response ``F(jω)``, same shape as ``omega`` (rad/s)."""
+        return self(1j * _omega(omega))
+
+    def tf(self) -> control.TransferFunction:
+        den = [1.0 / self.p1, 1.0]
+        if not math.isinf(self.p2):
+            den = np.polymul(den, [1.0 / self.p2, 1.0])
+        return control.tf([1.0], den)
+
+    @property
+    def poles(self) -> list[float]:
+        return [self.p1, self.p2]
+
+    def to_dict(self) -> dict:
+        return {"type": "Prefilter", "p1": self.p1,
+                "p2": None if math.isinf(self.p2) else self.p2}
+
+
+_TYPES = {"PID": PID, "LagLead": LagLead, "Prefilter": Prefilter}
+_INF_FIELDS = {"LagLead": ("T2", "a"), "Prefilter": ("p2",)}
+
+
+def from_dict(d: dict):
+    """Rebuild a controller or prefilter from :meth:`to_dict` output (JSON-safe).
+
+    ``None`` stands for ``inf`` in the fields that may be infinite (``T2``, ``a``, ``p2``).
+    """
+    if not isinstance(d, dict) or d.get("type") not in _TYPES:
+        raise ValueError(f"d must be a dict with 'type' in {sorted(_TYPES)}, got {d!r}")
+    kind = d["type"]
+    kw = {k: v for k, v in d.items() if k != "type"}
+    for k in _INF_FIELDS.get(kind, ()):
+        if kw.get(k) is None:
+            kw[k] = math.inf
+    return _TYPES[kind](**kw)
