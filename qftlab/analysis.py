@@ -17,7 +17,19 @@ and on any frequency grid:
 * :func:`shift_to_margin` moves a loop to a given margin against its bounds, to check that
   the bounds are sharp (neither too loose nor too conservative).
 
-Frequencies are in rad/s, times in s. Nothing here knows the robot arm.
+The second part joins the QFT engine and the arm:
+
+* :func:`check_design` checks a finished design against every specification, one row per
+  (joint, spec, frequency) — robust stability on a dense grid, Table 1 and tracking at the
+  design frequencies, the prefilter band, the closed-loop poles, the 2 × 2 coupling;
+  :func:`envelopes` gives the family's envelopes (the paper's Figs. 9–11);
+* :func:`nonlinear_run`, :func:`nonlinear_runs` and :func:`monte_carlo` run a design on the
+  nonlinear arm (:func:`qftlab.simulate.closed_loop`) along Cartesian paths, with model
+  errors, gain changes and random arms (joblib);
+* :func:`pd_gains`, :func:`pd_loop_poles` and :func:`closed_loop_validation` are the PD
+  closed-loop checks of a fitted 2 × 2 model used by the identification.
+
+Frequencies are in rad/s, times in s. The first part knows nothing of the robot arm.
 """
 
 from __future__ import annotations
@@ -28,6 +40,15 @@ import control
 import numpy as np
 import pandas as pd
 
+from . import _validate as V
+from ._poly import (
+    characteristic,
+    companion_roots,
+    polyadd,
+    polymul,
+    stack_coefficients,
+    tf_coefficients,
+)
 from .plant import ParameterSamples, ParametricPlant, check_frequencies
 from .specs import Spec, Tracking
 
@@ -42,6 +63,23 @@ __all__ = [
     "stability_summary",
     "step_metrics",
     "worst_case",
+    # a design checked over the family, and on the nonlinear arm
+    "check_design",
+    "check_summary",
+    "envelopes",
+    "monte_carlo",
+    "nonlinear_run",
+    "nonlinear_runs",
+    "run_metrics",
+    "step_rows",
+    "tracking_band",
+    # PD loops of a fitted 2 x 2 model (the identification's closed-loop checks)
+    "POLE_MERGE_RTOL",
+    "ClosedLoopValidation",
+    "closed_loop_validation",
+    "minimal_loop_matrices",
+    "pd_gains",
+    "pd_loop_poles",
 ]
 
 
@@ -52,8 +90,12 @@ def _controller_response(controller, omega: np.ndarray) -> np.ndarray:
             raise TypeError("controller must be a SISO control.TransferFunction")
         return np.asarray(controller(1j * omega), dtype=complex).ravel()
     if callable(controller):
-        return np.broadcast_to(np.asarray(controller(1j * omega), dtype=complex),
-                               omega.shape).copy()
+        try:
+            return np.broadcast_to(np.asarray(controller(1j * omega), dtype=complex),
+                                   omega.shape).copy()
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"controller(s) must return complex values, one per frequency "
+                             f"({exc})") from None
     raise TypeError(
         "controller must be a SISO control.TransferFunction or a callable G(s) "
         f"(s = 1j*omega), got {type(controller).__name__}"
@@ -63,13 +105,11 @@ def _controller_response(controller, omega: np.ndarray) -> np.ndarray:
 def _tf_coefficients(tf, name: str) -> tuple[np.ndarray, np.ndarray]:
     if not isinstance(tf, control.TransferFunction) or tf.ninputs != 1 or tf.noutputs != 1:
         raise TypeError(f"{name} must be a SISO control.TransferFunction")
-    num, den = control.tfdata(tf)
-    return (np.atleast_1d(np.squeeze(num[0][0])).astype(float),
-            np.atleast_1d(np.squeeze(den[0][0])).astype(float))
+    return tf_coefficients(tf)
 
 
 def _as_batch(coeffs, name: str, n: int | None = None) -> np.ndarray:
-    arr = np.asarray(coeffs, dtype=float)
+    arr = V.as_array(coeffs, name, what="polynomial coefficients, highest power first")
     if arr.ndim == 1:
         arr = arr[None, :]
     if arr.ndim != 2 or arr.shape[1] == 0:
@@ -84,22 +124,8 @@ def _as_batch(coeffs, name: str, n: int | None = None) -> np.ndarray:
     return arr
 
 
-def _polymul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise product of polynomial batches ``(n, ka)`` and ``(n, kb)`` (highest first)."""
-    n = max(a.shape[0], b.shape[0])
-    out = np.zeros((n, a.shape[1] + b.shape[1] - 1))
-    # loop over the (few) coefficients of a, vectorised over members
-    for i in range(a.shape[1]):
-        out[:, i:i + b.shape[1]] += a[:, i:i + 1] * b
-    return out
-
-
-def _polyadd(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise sum of polynomial batches, aligned at the constant term."""
-    k = max(a.shape[1], b.shape[1])
-    pa = np.pad(a, ((0, 0), (k - a.shape[1], 0)))
-    pb = np.pad(b, ((0, 0), (k - b.shape[1], 0)))
-    return pa + pb
+# batched polynomial arithmetic: one implementation, in qftlab._poly
+_polymul, _polyadd = polymul, polyadd
 
 
 # ---------------------------------------------------------------------- frequency domain
@@ -126,6 +152,8 @@ def family_loops(plant: ParametricPlant, samples: ParameterSamples, controller, 
         ``G P``, complex ``(n_omega, n_members)``.
     """
     w = check_frequencies(omega)
+    V.instance(plant, ParametricPlant, "plant", "a qftlab.plant.ParametricPlant")
+    V.instance(samples, ParameterSamples, "samples", "qftlab.plant.ParameterSamples")
     P = plant.freqresp(w, samples)
     G = _controller_response(controller, w)
     return P, G, G[:, None] * P
@@ -168,7 +196,8 @@ def worst_case(spec: Spec, plant, samples, controller, omega) -> pd.DataFrame:
         P, G, L = family_loops(plant, samples, controller, w)
         params = {k: np.asarray(v, dtype=float) for k, v in samples.values.items()}
     else:
-        P = np.asarray(plant, dtype=complex)
+        P = V.complex_array(plant, "plant", what="a ParametricPlant or complex responses "
+                            "(n_omega, n_members)")
         if P.ndim != 2 or P.shape[0] != w.size or P.shape[1] == 0:
             raise ValueError(
                 f"plant responses must have shape (n_omega={w.size}, n_members); got {P.shape}"
@@ -184,7 +213,7 @@ def worst_case(spec: Spec, plant, samples, controller, omega) -> pd.DataFrame:
         else:
             raise TypeError("samples must be ParameterSamples, a DataFrame or None")
         if any(len(v) != P.shape[1] for v in params.values()):
-            raise ValueError(f"samples must give one row per member ({P.shape[1]})")
+            raise ValueError(f"samples must give one row per member of plant ({P.shape[1]})")
     if isinstance(spec, Tracking):
         worst = spec.evaluate(L)
         member = np.argmax(np.abs(L / (1.0 + L)), axis=1)
@@ -202,6 +231,8 @@ def worst_case(spec: Spec, plant, samples, controller, omega) -> pd.DataFrame:
 
 def peak(table: pd.DataFrame, column: str = "ratio") -> pd.Series:
     """The row of a :func:`worst_case` table where ``column`` is largest (NaN ignored)."""
+    V.instance(table, pd.DataFrame, "table", "a worst_case DataFrame")
+    V.string(column, "column")
     if column not in table:
         raise ValueError(f"column must be one of {list(table.columns)}, got {column!r}")
     vals = table[column].to_numpy(dtype=float)
@@ -229,7 +260,9 @@ def crossover_frequencies(omega, L) -> np.ndarray:
         ``|L|`` never crosses 1 downward on the grid.
     """
     w = check_frequencies(omega, increasing=True)
-    mag = np.abs(np.asarray(L))
+    mag = np.abs(V.complex_array(L, "L", what="loop responses (n_omega, n_members)"))
+    if mag.ndim not in (1, 2):
+        raise ValueError(f"L must have shape (n_omega, n_members) or (n_omega,), got {mag.shape}")
     if mag.ndim == 1:
         mag = mag[:, None]
     if mag.shape[0] != w.size:
@@ -266,22 +299,10 @@ def polynomial_family(builder: Callable, samples: ParameterSamples):
     num, den : numpy.ndarray
         ``(n_members, k_num)`` and ``(n_members, k_den)``.
     """
-    n = len(samples)
+    V.callable_arg(builder, "builder", "builder(**params) -> (num, den)")
+    V.instance(samples, ParameterSamples, "samples", "qftlab.plant.ParameterSamples")
     params = {k: np.asarray(v, dtype=float) for k, v in samples.values.items()}
-    try:
-        num, den = builder(**params)
-    except TypeError as exc:
-        raise ValueError(
-            f"builder must accept the parameters {list(params)} by name and return (num, den)"
-        ) from exc
-
-    def stack(coeffs, label):
-        cols = [np.broadcast_to(np.asarray(c, dtype=float), (n,)) for c in coeffs]
-        if not cols:
-            raise ValueError(f"builder returned an empty {label} polynomial")
-        return np.column_stack(cols)
-
-    return stack(num, "numerator"), stack(den, "denominator")
+    return stack_coefficients(builder, params, len(samples))
 
 
 def characteristic_roots(char) -> np.ndarray:
@@ -311,13 +332,7 @@ def characteristic_roots(char) -> np.ndarray:
     deg = c.shape[1] - 1
     if deg < 1:
         raise ValueError("char must have degree >= 1 (at least two coefficients)")
-    monic = c[:, 1:] / lead[:, None]
-    comp = np.zeros((c.shape[0], deg, deg))
-    comp[:, 0, :] = -monic
-    if deg > 1:
-        idx = np.arange(deg - 1)
-        comp[:, idx + 1, idx] = 1.0
-    return np.linalg.eigvals(comp)
+    return companion_roots(c)
 
 
 def closed_loop_poles(plant_num, plant_den, controller) -> np.ndarray:
@@ -349,12 +364,8 @@ def closed_loop_poles(plant_num, plant_den, controller) -> np.ndarray:
         cd = _as_batch(controller[1], "controller den", n)
     else:
         cn, cd = (x[None, :] for x in _tf_coefficients(controller, "controller"))
-    char = _polyadd(_polymul(cd, den), _polymul(cn, num))
-    # strip leading columns that vanish for every member (e.g. a strictly proper product)
-    scale = np.abs(char).max(axis=1, keepdims=True)
-    zero_col = np.all(np.abs(char) <= 1e-14 * scale, axis=0)
-    first = int(np.argmax(~zero_col)) if (~zero_col).any() else char.shape[1]
-    char = char[:, first:]
+    # leading columns that vanish for every member (e.g. a strictly proper product) dropped
+    char = characteristic(cn, cd, num, den, rtol=1e-14)
     if char.shape[0] == 1 and n > 1:
         char = np.repeat(char, n, axis=0)
     return characteristic_roots(char)
@@ -377,7 +388,9 @@ def stability_summary(poles, samples: ParameterSamples | None = None) -> dict:
         parameters; ``n_members``; ``n_unstable``, the members with a pole of real part
         ``>= 0``; ``stable``: every member's poles lie in the open left half-plane.
     """
-    p = np.asarray(poles, dtype=complex)
+    p = V.as_array(poles, "poles", complex, "closed-loop poles (n_members, degree)")
+    if samples is not None:
+        V.instance(samples, ParameterSamples, "samples", "qftlab.plant.ParameterSamples")
     if p.ndim != 2 or p.size == 0:
         raise ValueError("poles must be a non-empty (n_members, degree) array")
     re = p.real.max(axis=1)
@@ -421,8 +434,11 @@ def step_metrics(tf, t_end: float, n: int = 20001, band: float = 0.02) -> dict:
         ``dc·(1 ± band)``, linearly interpolated between samples.
     """
     _tf_coefficients(tf, "tf")
-    if not (np.isfinite(t_end) and t_end > 0):
-        raise ValueError(f"t_end must be positive seconds, got {t_end!r}")
+    t_end = V.real(t_end, "t_end", positive=True, unit="(s)")
+    n = V.integer(n, "n", minimum=2)
+    if n > 10**7:
+        raise ValueError(f"n must be at most 10**7 time samples, got {n}")
+    band = V.real(band, "band")
     if not 0 < band < 1:
         raise ValueError("band must be a fraction in (0, 1), e.g. 0.02 for 2 %")
     dc = float(np.real(control.dcgain(tf)))
@@ -434,7 +450,8 @@ def step_metrics(tf, t_end: float, n: int = 20001, band: float = 0.02) -> dict:
     err = np.abs(y - 1.0) - band
     outside = np.nonzero(err > 0)[0]
     if outside.size and outside[-1] == t.size - 1:
-        raise ValueError(f"the step has not settled by t_end={t_end} s; simulate longer")
+        raise ValueError(f"the step has not settled into band={band:g} by t_end={t_end} s; "
+                         "simulate longer")
     if outside.size == 0:
         ts = 0.0
     else:
@@ -472,11 +489,13 @@ def shift_to_margin(bounds, L0, target_db: float) -> pd.DataFrame:
         ``target_db`` unless the forbidden interval, or the gap between two, is thinner
         than the move requires).
     """
-    from .bounds import _loop_response, check_loop
+    from .bounds import Bounds, _loop_response, check_loop
 
-    d = float(target_db)
-    if not np.isfinite(d) or d == 0:
-        raise ValueError(f"target_db must be a finite non-zero number of dB, got {target_db!r}")
+    V.instance(bounds, Bounds, "bounds", "a qftlab.bounds.Bounds")
+    d = V.real(target_db, "target_db", unit="(dB)")
+    if not np.isfinite(d) or d == 0 or abs(d) > 300:
+        raise ValueError(f"target_db must be a non-zero number of dB within ±300, got "
+                         f"{target_db!r}")
     L = _loop_response(L0, bounds.omega)
     m = check_loop(bounds, L)["margin_db"].to_numpy()
     bounded = np.isfinite(m)
@@ -495,3 +514,993 @@ def shift_to_margin(bounds, L0, target_db: float) -> pd.DataFrame:
         "shift_db": np.where(bounded, np.where(take_a, s_a, s_b), np.nan),
         "shifted_margin_db": np.where(bounded, np.where(take_a, m_a, m_b), np.nan),
     })
+
+
+# ====================================================================== a design, checked
+# The functions below join the QFT engine (a finished design over the linear family) and the
+# arm (the nonlinear closed loop of qftlab.simulate). They import lazily, so that the module's
+# frequency-domain part keeps its few dependencies.
+
+#: Relative tolerance of ``met`` in :func:`check_design` (a loop placed on its limit by a
+#: design search meets it to rounding error).
+MET_RTOL = 1e-6
+
+CHECK_COLUMNS = ["joint", "spec", "omega", "worst", "limit", "margin_db", "met"]
+
+
+def _check_rows(joint, spec, omega, worst, limit):
+    worst = np.asarray(worst, dtype=float)
+    limit = np.broadcast_to(np.asarray(limit, dtype=float), worst.shape)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        margin = 20.0 * np.log10(limit / worst)
+    out = pd.DataFrame({"joint": joint, "spec": spec, "omega": omega, "worst": worst,
+                        "limit": limit, "margin_db": margin,
+                        "met": worst <= limit * (1.0 + MET_RTOL)})
+    return out[np.isfinite(limit)]  # no limit there: the spec does not apply
+
+
+def _pairs(obj, name, joints=None, source="controllers"):
+    if not isinstance(obj, dict) or not obj:
+        raise TypeError(f"{name} must be a dict joint -> object, e.g. {{1: ..., 2: ...}}")
+    if joints is not None and set(obj) != set(joints):
+        raise ValueError(f"{name} must have the joints of {source} {sorted(joints, key=str)}, "
+                         f"got {sorted(obj, key=str)}")
+    return obj
+
+
+def _loop_args(family, controller, prefilter, tu, tl, name="", optional=False):
+    """Checks of (family, controller, prefilter, Tu, Tl) shared by the envelope functions."""
+    from .design import _controller_arg, _family, _model
+
+    _family(family, f"families[{name}]" if name else "family")
+    _controller_arg(controller, f"controllers[{name}]" if name else "controller")
+    if prefilter is not None or not optional:
+        _controller_arg(prefilter, f"prefilters[{name}]" if name else "prefilter")
+    if tu is not None or not optional:
+        _model(tu, "tracking_models[0]" if name else "tu")
+        _model(tl, "tracking_models[1]" if name else "tl")
+
+
+def tracking_band(family, controller, prefilter, tu, tl, omega) -> np.ndarray:
+    """Worst excursion of ``|F T_k|`` from the band ``[|Tl|, |Tu|]`` over the members.
+
+    Parameters
+    ----------
+    family : qftlab.design.Family
+    controller, prefilter : callables of complex ``s`` (e.g. ``PID``, ``Prefilter``)
+    tu, tl : control.TransferFunction
+        Upper and lower tracking models.
+    omega : array_like
+        Frequencies, rad/s.
+
+    Returns
+    -------
+    numpy.ndarray
+        Per frequency ``max_k max(|Tl|/|F T_k|, |F T_k|/|Tu|)``: at most 1 when every member
+        lies inside the band.
+    """
+    w = check_frequencies(omega)
+    _loop_args(family, controller, prefilter, tu, tl)
+    G = np.asarray(controller(1j * w), dtype=complex)
+    L = G[:, None] * family.freqresp(w)
+    FT = np.abs(np.asarray(prefilter(1j * w), dtype=complex)[:, None] * L / (1.0 + L))
+    up = np.abs(np.ravel(tu(1j * w)))[:, None]
+    lo = np.abs(np.ravel(tl(1j * w)))[:, None]
+    return np.maximum(lo / FT, FT / up).max(axis=1)
+
+
+def check_design(controllers, families, spec_sets, omega, dense_omega, prefilters=None,
+                 tracking_models=None, band_omega=None, plant_matrix=None, tau=None,
+                 coupling_omega=None) -> pd.DataFrame:
+    """Every specification of a design over the family: one row per (joint, spec, omega).
+
+    * robust stability (a :class:`~qftlab.specs.RobustStability` in ``spec_sets``) on the
+      dense grid ``dense_omega``, not only at the design frequencies;
+    * every other spec (disturbance rejection, the tracking spread ``max|T|/min|T|``) at the
+      design frequencies ``omega`` where it applies;
+    * with ``prefilters`` and ``tracking_models``: ``tracking_band``, the worst excursion of
+      ``|F T_k|`` out of ``[|Tl|, |Tu|]`` (:func:`tracking_band`, limit 1) on
+      ``band_omega`` (default: the design frequencies where the tracking spec applies);
+    * ``poles``: family-wide closed-loop stability, the largest real part of the closed-loop
+      poles over the members (1/s, limit 0, ``omega`` NaN);
+    * with ``plant_matrix`` (the 2 × 2 family) and ``tau``: ``coupling_t12`` (joint 1) and
+      ``coupling_t21`` (joint 2), the achieved ``max |t_ij|`` of ``T = (I + PG)⁻¹ PGF`` over
+      the samples on ``coupling_omega`` against ``τ_ij``; and ``poles_2x2`` (joint 0: the
+      whole 2 × 2 loop), the largest real part of its closed-loop poles.
+
+    Parameters
+    ----------
+    controllers : dict joint -> PID
+    families : dict joint -> qftlab.design.Family
+        The sampled SISO family each loop is checked on.
+    spec_sets : dict joint -> list of qftlab.specs.Spec
+    omega : array_like
+        Design frequencies, rad/s.
+    dense_omega : array_like
+        Dense grid of the robust-stability check, rad/s.
+    prefilters : dict joint -> Prefilter, optional
+    tracking_models : (Tu, Tl), optional
+    band_omega : array_like, optional
+        Grid of the ``tracking_band`` rows, rad/s (e.g. the band the prefilter was designed
+        on).
+    plant_matrix : qftlab.mimo.PlantMatrix, optional
+    tau : dict {(0, 1): limit, (1, 0): limit}, optional
+        Allowed couplings (as for :func:`qftlab.mimo.coupling_table`).
+    coupling_omega : array_like, optional
+        Grid of the coupling check, rad/s; default ``dense_omega``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``joint, spec, omega, worst, limit, margin_db, met``: ``worst`` is the
+        largest closed-loop magnitude over the members (the spread ratio for tracking, the
+        real part for poles), ``margin_db = 20 log10(limit/worst)`` (positive: met; NaN for
+        poles), ``met`` = ``worst <= limit`` (to ``MET_RTOL``; for poles ``worst < 0``).
+    """
+    from .specs import RobustStability
+
+    _pairs(controllers, "controllers")
+    joints = sorted(controllers)
+    _pairs(families, "families", joints)
+    _pairs(spec_sets, "spec_sets", joints)
+    w = check_frequencies(omega, name="omega")
+    dense = check_frequencies(dense_omega, name="dense_omega")
+    if prefilters is not None:
+        _pairs(prefilters, "prefilters", joints)
+        if not isinstance(tracking_models, (tuple, list)) or len(tracking_models) != 2:
+            raise ValueError("tracking_models must be (Tu, Tl) when prefilters are given")
+    if plant_matrix is not None:
+        from .mimo import PlantMatrix
+
+        V.instance(plant_matrix, PlantMatrix, "plant_matrix", "a qftlab.mimo.PlantMatrix")
+    for j in joints:
+        V.instance(spec_sets[j], (list, tuple), f"spec_sets[{j}]", "a list of qftlab.specs.Spec")
+        _loop_args(families[j], controllers[j],
+                   None if prefilters is None else prefilters[j],
+                   None if prefilters is None else tracking_models[0],
+                   None if prefilters is None else tracking_models[1], name=j, optional=True)
+    rows = []
+    for j in joints:
+        G, fam = controllers[j], families[j]
+        track_w = w
+        for spec in spec_sets[j]:
+            if not isinstance(spec, Spec):
+                raise TypeError(f"spec_sets[{j}] must hold qftlab.specs.Spec objects")
+            grid = dense if isinstance(spec, RobustStability) else w
+            grid = grid[spec.active(grid)]
+            if isinstance(spec, Tracking):
+                track_w = grid
+            if grid.size == 0:
+                continue
+            P = fam.freqresp(grid)
+            if not np.all(np.isfinite(P)):
+                raise ValueError(f"families[{j}] has no finite response at some frequencies of "
+                                 "omega/dense_omega; give frequencies in a sensible range")
+            t = worst_case(spec, P, None, G, grid)
+            rows.append(_check_rows(j, spec.name, grid, t["worst"], t["limit"]))
+        if band_omega is not None:
+            track_w = check_frequencies(band_omega, name="band_omega")
+        if prefilters is not None and track_w.size:
+            tu, tl = tracking_models
+            band = tracking_band(fam, G, prefilters[j], tu, tl, track_w)
+            rows.append(_check_rows(j, "tracking_band", track_w, band, 1.0))
+        nominal, worst = fam.max_pole_real(G)
+        rows.append(_pole_row(j, "poles", max(nominal, worst)))
+    if plant_matrix is not None:
+        from . import mimo
+
+        Gs = [controllers[j] for j in joints]
+        if tau is not None:
+            cw = dense if coupling_omega is None else check_frequencies(coupling_omega,
+                                                                        name="coupling_omega")
+            Fs = None if prefilters is None else [prefilters[j] for j in joints]
+            ct = mimo.coupling_table(plant_matrix, Gs, Fs, cw, tau=tau)
+            for i, k in ((0, 1), (1, 0)):
+                nm = f"{i + 1}{k + 1}"
+                rows.append(_check_rows(joints[i], f"coupling_t{nm}", cw,
+                                        ct[f"t{nm}_max"].to_numpy(), ct[f"tau{nm}"].to_numpy()))
+        res = mimo.robustly_stable(plant_matrix, Gs)
+        rows.append(_pole_row(0, "poles_2x2", res.worst_real_part))
+    return pd.concat(rows, ignore_index=True)[CHECK_COLUMNS]
+
+
+def _pole_row(joint, spec, max_real):
+    return pd.DataFrame({"joint": [joint], "spec": [spec], "omega": [np.nan],
+                         "worst": [float(max_real)], "limit": [0.0], "margin_db": [np.nan],
+                         "met": [bool(max_real < 0)]})
+
+
+def check_summary(table: pd.DataFrame) -> pd.DataFrame:
+    """Per (joint, spec) of a :func:`check_design` table: the worst row.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Indexed by ``joint, spec``: ``rows``, ``violated`` (rows not met), ``met`` (all rows
+        met), the smallest ``margin_db`` and, for the row with the largest ``worst/limit``
+        (the largest real part for poles), its ``omega``, ``worst`` and ``limit``.
+    """
+    missing = set(CHECK_COLUMNS) - set(getattr(table, "columns", ()))
+    if missing:
+        raise ValueError(f"table must be a check_design table; it lacks {sorted(missing)}")
+    out = {}
+    for key, g in table.groupby(["joint", "spec"], sort=False):
+        score = np.where(g["limit"] == 0, g["worst"], g["worst"] / g["limit"])
+        k = int(np.nanargmax(score))
+        out[key] = {"rows": len(g), "violated": int((~g["met"]).sum()), "met": bool(g["met"].all()),
+                    "min_margin_db": float(g["margin_db"].min()),
+                    "omega": float(g["omega"].iloc[k]), "worst": float(g["worst"].iloc[k]),
+                    "limit": float(g["limit"].iloc[k])}
+    return pd.DataFrame.from_dict(out, orient="index").rename_axis(["joint", "spec"])
+
+
+# ---------------------------------------------------------------------- envelopes
+def envelopes(family, controller, prefilter, tu, tl, omega, t, step_members=None) -> dict:
+    """Envelopes over the family of a loop and prefilter (the paper's Figs. 9–11).
+
+    Parameters
+    ----------
+    family : qftlab.design.Family
+    controller, prefilter : PID and Prefilter (callable at complex ``s``, with ``tf()``)
+    tu, tl : control.TransferFunction
+        Tracking models; their step responses are the acceptable output bounds.
+    omega : array_like
+        Frequencies, rad/s.
+    t : array_like
+        Uniform time grid from 0, s.
+    step_members : index array, optional
+        Members whose steps are simulated (default all; the outline ``family.boundary`` is
+        a tenth of the cost). The frequency envelopes always cover every member.
+
+    Returns
+    -------
+    dict
+        ``"stability"``: DataFrame ``omega, min, max, worst`` of ``|L_k/(1+L_k)|`` (``worst``:
+        the member with the largest peak); ``"tracking"``: ``omega, lower, upper`` (``|Tl|``,
+        ``|Tu|``), ``min, max, worst`` of ``|F L_k/(1+L_k)|`` (worst: the member with the
+        largest excursion :func:`tracking_band`); ``"step"``: the step envelopes of
+        :func:`qftlab.design.step_envelopes` plus ``worst``, the step of the member with the
+        largest peak of ``|F T_k|`` among ``step_members`` (the most resonant one);
+        ``"members"``: the indices of the three worst members.
+    """
+    from . import design
+    from .design import _members
+
+    w = check_frequencies(omega)
+    _loop_args(family, controller, prefilter, tu, tl)
+    step_members = _members(step_members, len(family), "step_members")
+    G = np.asarray(controller(1j * w), dtype=complex)
+    L = G[:, None] * family.freqresp(w)
+    T = np.abs(L / (1.0 + L))
+    FT = np.abs(np.asarray(prefilter(1j * w), dtype=complex))[:, None] * T
+    up = np.abs(np.ravel(tu(1j * w)))
+    lo = np.abs(np.ravel(tl(1j * w)))
+    k_stab = int(np.argmax(T.max(axis=0)))
+    k_band = int(np.argmax(np.maximum(lo[:, None] / FT, FT / up[:, None]).max(axis=0)))
+    idx = np.arange(len(family)) if step_members is None else np.asarray(step_members)
+    k_step = int(idx[np.argmax(FT[:, idx].max(axis=0))])
+    steps = design.step_envelopes(family, controller, prefilter, tu, tl, t, members=idx)
+    worst_step = design.step_envelopes(family, controller, prefilter, tu, tl, t,
+                                       members=[k_step])["y_max"]
+    return {
+        "stability": pd.DataFrame({"omega": w, "min": T.min(axis=1), "max": T.max(axis=1),
+                                   "worst": T[:, k_stab]}),
+        "tracking": pd.DataFrame({"omega": w, "lower": lo, "upper": up, "min": FT.min(axis=1),
+                                  "max": FT.max(axis=1), "worst": FT[:, k_band]}),
+        "step": steps.assign(worst=worst_step.to_numpy()),
+        "members": {"stability": k_stab, "tracking": k_band, "step": k_step},
+    }
+
+
+# ---------------------------------------------------------------------- the nonlinear arm
+# the metrics of one run live beside the simulator, so that Monte-Carlo workers need not
+# import the QFT engine (and python-control with it)
+from .simulate import RUN_METRICS, run_metrics  # noqa: E402, F401  (re-exported)
+
+
+def _split_design(design, name="design"):
+    _pairs(design, name, (1, 2), "a two-joint design")
+    for j, pair in design.items():
+        if not (isinstance(pair, tuple) and len(pair) == 2):
+            raise TypeError(f"{name}[{j}] must be (PID, Prefilter), as read_design returns")
+    return {j: design[j][0] for j in (1, 2)}, {j: design[j][1] for j in (1, 2)}
+
+
+def nonlinear_run(design, arm, path, gain_scale: float = 1.0, plant=None,
+                  **kw) -> pd.DataFrame:
+    """The nonlinear closed loop of one design along one Cartesian path.
+
+    The desired joint trajectory is the path through the inverse kinematics of the nominal
+    ``arm``; it belongs to the controller's side, which stays fixed (reference, prefilter,
+    PID). The loop is closed around ``plant`` (default ``arm``), e.g. ``arm.scaled(1.2)``: the
+    model error. With scaled lengths the same joint motion draws a scaled tip path, so the
+    Cartesian error is measured between the plant's tip and the plant's tip on the reference
+    (``x_d, y_d`` of :func:`qftlab.simulate.closed_loop`): the tracking error, not the
+    geometry change.
+
+    Parameters
+    ----------
+    design : dict {1: (PID, Prefilter), 2: (PID, Prefilter)}
+        E.g. :func:`qftlab.design.read_design` of ``data/design.json``.
+    arm : qftlab.robot.TwoLinkArm
+        The nominal arm (inverse kinematics of the reference).
+    path : qftlab.paths.CartesianPath
+    gain_scale : float
+        Factor on all PID gains.
+    plant : qftlab.robot.TwoLinkArm, optional
+        The arm the loop is closed around; default ``arm``.
+    **kw
+        Passed to :func:`qftlab.simulate.closed_loop` (``integral0``, tolerances, ...).
+
+    Returns
+    -------
+    pandas.DataFrame
+        The frame of :func:`qftlab.simulate.closed_loop`.
+    """
+    from . import paths, simulate
+    from .robot import TwoLinkArm
+
+    G, F = _split_design(design)
+    if plant is not None:
+        V.instance(plant, TwoLinkArm, "plant", "a qftlab.robot.TwoLinkArm")
+    traj = paths.cartesian_to_joint(arm, path)
+    return simulate.closed_loop(arm if plant is None else plant, traj, G, F,
+                                gain_scale=gain_scale, **kw)
+
+
+def nonlinear_runs(designs, arm, paths_, param_scales=(1.0,), gain_scales=(1.0,),
+                   cases=None, keep_frames: bool = True, **kw):
+    """Runs of several designs over paths, model errors and gain changes.
+
+    Parameters
+    ----------
+    designs : dict name -> design
+        E.g. ``{"paper": ..., "workbook": ...}``, each as for :func:`nonlinear_run`.
+    arm : qftlab.robot.TwoLinkArm
+        The nominal arm; a ``param_scale`` multiplies its masses and lengths
+        (``arm.scaled``).
+    paths_ : sequence of qftlab.paths.CartesianPath
+    param_scales, gain_scales : sequences of float
+        Every combination is run, unless ``cases`` gives the ``(param_scale, gain_scale)``
+        pairs explicitly.
+    keep_frames : bool
+        Keep every run's time history.
+    **kw
+        Passed to :func:`qftlab.simulate.closed_loop`.
+
+    Returns
+    -------
+    table : pandas.DataFrame
+        One row per run: ``design, path, param_scale, gain_scale`` and :data:`RUN_METRICS`.
+    frames : dict
+        ``(design, path, param_scale, gain_scale)`` -> frame (empty if not kept).
+    """
+    if not isinstance(designs, dict) or not designs:
+        raise TypeError("designs must be a dict name -> design")
+    for name, d in designs.items():
+        _split_design(d, f"designs[{name!r}]")
+    if isinstance(paths_, (str, bytes)) or not isinstance(paths_, (list, tuple)):
+        raise TypeError(f"paths_ must be a sequence of CartesianPath, got {type(paths_).__name__}")
+    V.instance(keep_frames, (bool, np.bool_), "keep_frames", "True or False")
+    if cases is None:
+        ps = V.real_array(param_scales, "param_scales", ndim=1, what="positive factors")
+        gs = V.real_array(gain_scales, "gain_scales", ndim=1, what="positive factors")
+        cases = [(p, g) for p in ps for g in gs]
+    else:
+        c = V.real_array(cases, "cases", ndim=2, what="(param_scale, gain_scale) pairs")
+        if c.shape[1] != 2:
+            raise ValueError(f"cases must be (param_scale, gain_scale) pairs, got shape {c.shape}")
+        cases = [tuple(r) for r in c]
+    if any(not (p > 0 and g > 0) for p, g in cases):
+        raise ValueError("param_scales, gain_scales (and cases) must be positive factors")
+    rows, frames = [], {}
+    for name, d in designs.items():
+        for path in paths_:
+            for p, g in cases:
+                f = nonlinear_run(d, arm, path, gain_scale=g,
+                                  plant=arm.scaled(p) if p != 1 else arm, **kw)
+                key = (name, path.name, float(p), float(g))
+                rows.append({"design": name, "path": path.name, "param_scale": float(p),
+                             "gain_scale": float(g), **run_metrics(f)})
+                if keep_frames:
+                    frames[key] = f
+    return pd.DataFrame(rows), frames
+
+
+def _is_design(obj) -> bool:
+    return isinstance(obj, dict) and set(obj) == {1, 2} and all(
+        isinstance(v, tuple) and len(v) == 2 for v in obj.values())
+
+
+def monte_carlo(design, n: int, spread: float, seed: int, n_jobs: int = 1, arm=None,
+                paths_=None, params=("m1", "m2", "l1", "l2"), backend=None,
+                **kw) -> pd.DataFrame:
+    """Monte-Carlo robustness: ``n`` random arms, each parameter scaled within ``±spread``.
+
+    Every run draws one factor per parameter, uniformly in ``[1 − spread, 1 + spread]``
+    (all draws made up front from ``numpy.random.default_rng(seed)``, so the rows do not
+    depend on ``n_jobs`` or the backend), and tracks every path with the fixed design (the
+    reference from the nominal arm, as in :func:`nonlinear_run`). The runs are spread over
+    local cores by joblib (``n_jobs``); ``backend`` passes through to ``joblib.Parallel``,
+    so that with ``dask.distributed`` installed and a ``Client`` connected, ``backend="dask"``
+    runs the same campaign on a cluster. The workers import only :mod:`qftlab.simulate`.
+
+    Parameters
+    ----------
+    design : dict {1: (PID, Prefilter), 2: (PID, Prefilter)}, or dict name -> such a design
+        One design, or several (each meets the same random arms; a ``design`` column names
+        them).
+    n : int
+        Number of random arms (>= 1).
+    spread : float
+        Relative half-width of each parameter's range, in [0, 1).
+    seed : int
+    n_jobs : int
+        joblib workers (1: in this process; -1: every core).
+    arm : qftlab.robot.TwoLinkArm, optional
+        The nominal arm (default the paper's).
+    paths_ : sequence of CartesianPath, optional
+        Default the ellipse and the arbitrary path.
+    params : sequence of str
+        The parameters drawn (of ``m1, m2, l1, l2, g``).
+    backend : str, optional
+        joblib backend (default joblib's, loky processes).
+    **kw
+        Passed to :func:`qftlab.simulate.closed_loop`.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per (design, run, path): ``design`` (with several designs), ``run, path``, the
+        factor of each parameter, the metrics :data:`RUN_METRICS`, ``worst_joint_err`` (the
+        larger ``max_abs_err``, rad) and ``worst_ferr`` (the larger ``max_abs_ferr``: against
+        the prefiltered command, rad).
+    """
+    import joblib
+
+    from . import _validate as V
+    from . import paths as P
+    from . import simulate
+    from .robot import TwoLinkArm
+
+    named = {None: design} if _is_design(design) else design
+    if not isinstance(named, dict) or not named:
+        raise TypeError("design must be {1: (PID, Prefilter), 2: (PID, Prefilter)} or a dict "
+                        "name -> such a design")
+    split = {k: _split_design(d) for k, d in named.items()}
+    n = V.integer(n, "n", minimum=1)
+    if n > 10**6:
+        raise ValueError(f"n must be at most 10**6 random arms, got {n}")
+    spread = V.real(spread, "spread", nonnegative=True)
+    if not spread < 1:
+        raise ValueError(f"spread must be in [0, 1) (a fraction, e.g. 0.2), got {spread!r}")
+    seed = V.integer(seed, "seed", minimum=0)
+    n_jobs = V.integer(n_jobs, "n_jobs")
+    if n_jobs == 0 or abs(n_jobs) > 1024:
+        raise ValueError(f"n_jobs must be a non-zero worker count (-1: every core), got {n_jobs}")
+    if backend is not None:
+        V.string(backend, "backend")
+    if isinstance(params, (str, bytes)) or not isinstance(params, (list, tuple)):
+        raise TypeError(f"params must be a sequence of parameter names, got "
+                        f"{type(params).__name__}")
+    if not all(isinstance(p, str) for p in params):
+        raise TypeError("params must hold parameter names (str) of m1, m2, l1, l2, g")
+    params = tuple(params)
+    unknown = set(params) - {"m1", "m2", "l1", "l2", "g"}
+    if unknown or not params:
+        raise ValueError(f"params must name some of m1, m2, l1, l2, g; got {params}")
+    arm = TwoLinkArm() if arm is None else arm
+    if paths_ is not None and (isinstance(paths_, (str, bytes))
+                               or not isinstance(paths_, (list, tuple)) or not paths_):
+        raise TypeError("paths_ must be a non-empty sequence of CartesianPath")
+    paths_ = [P.ellipse_path(), P.arbitrary_path()] if paths_ is None else list(paths_)
+    trajs = [P.cartesian_to_joint(arm, p) for p in paths_]
+    draws = np.random.default_rng(seed).uniform(1.0 - spread, 1.0 + spread,
+                                                size=(n, len(params)))
+    base = {k: getattr(arm, k) for k in ("m1", "m2", "l1", "l2", "g")}
+    jobs = [(name, i, traj) for name in named for i in range(n) for traj in trajs]
+
+    def plant(i):
+        return {**base, **{p: base[p] * f for p, f in zip(params, draws[i], strict=True)}}
+
+    results = joblib.Parallel(n_jobs=n_jobs, backend=backend)(
+        joblib.delayed(simulate.run_scaled)(*split[name], traj, plant(i), kw)
+        for name, i, traj in jobs)
+    rows = [{**({} if name is None else {"design": name}), "run": i, "path": traj.name,
+             **dict(zip(params, draws[i], strict=True)), **res}
+            for (name, i, traj), res in zip(jobs, results, strict=True)]
+    out = pd.DataFrame(rows)
+    out["worst_joint_err"] = out[["max_abs_err_q1", "max_abs_err_q2"]].max(axis=1)
+    out["worst_ferr"] = out[["max_abs_ferr_q1", "max_abs_ferr_q2"]].max(axis=1)
+    return out
+
+
+def step_rows(joint, step, settling_time: float, overshoot: float,
+              band: float = 0.02) -> pd.DataFrame:
+    """The time-domain specification as :func:`check_design` rows (``omega`` NaN).
+
+    Parameters
+    ----------
+    joint : int
+    step : pandas.DataFrame
+        Step envelopes over the family (:func:`qftlab.design.step_envelopes`, or the
+        ``"step"`` table of :func:`envelopes`).
+    settling_time : float
+        s; from then on every step must stay within ``band`` of 1.
+    overshoot : float
+        Largest overshoot allowed (fraction of the step).
+    band : float
+        Settling band (fraction).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Rows ``step_overshoot`` (largest overshoot over the members against ``overshoot``)
+        and ``step_settling`` (largest ``|y − 1|`` after ``settling_time`` against ``band``).
+    """
+    from .design import step_summary
+
+    joint = V.integer(joint, "joint", minimum=0)
+    overshoot = V.real(overshoot, "overshoot", nonnegative=True)
+    s = step_summary(step, settling_time, band)
+    worst = np.array([s["overshoot"], s["worst_after_settling"]])
+    limit = np.array([float(overshoot), float(band)])
+    rows = _check_rows(joint, "step", np.nan, worst, limit)
+    rows["spec"] = ["step_overshoot", "step_settling"]
+    return rows
+
+
+# ====================================================================== PD loops of a 2 × 2 model
+# The closed-loop helpers of the identification (notebook 02): PD gains that place the poles of
+# J s², the poles of a fitted 2 × 2 model a_ij/(s(s + b_ij)) under diagonal PD control, and the
+# validation of the fitted models against the arm in closed loop. ``qftlab.identify`` keeps
+# the names (``identify.closed_loop_poles`` is :func:`pd_loop_poles`).
+from dataclasses import dataclass  # noqa: E402
+
+from scipy.integrate import solve_ivp  # noqa: E402
+from scipy.interpolate import CubicHermiteSpline  # noqa: E402
+
+from .identify import (  # noqa: E402
+    MimoIntegratorLag,
+    _simulate_lti,
+    _uniform_step,
+    fit_percent,
+)
+from .robot import TwoLinkArm  # noqa: E402
+from .simulate import SimulationError, simulate  # noqa: E402
+
+
+def _check_pair(name, value, unit):
+    arr = V.as_array(value, name, float, f"two positive numbers (joint 1, joint 2) in {unit}")
+    if arr.shape != (2,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        raise ValueError(f"{name} must be two finite positive numbers (joint 1, joint 2) in "
+                         f"{unit}, got {value!r}")
+    return arr
+
+
+def _check_gains(kp, kd):
+    return _check_pair("kp", kp, "N·m/rad"), _check_pair("kd", kd, "N·m·s/rad")
+
+
+def pd_gains(inertia, omega_n=10.0, zeta=0.7):
+    """Diagonal PD gains that place the poles of ``J s^2`` at a given ``omega_n`` and ``zeta``.
+
+    For a joint with inertia ``J`` and no damping, ``J q'' = kp (r - q) + kd (r' - q')`` has
+    the characteristic polynomial ``s^2 + 2 zeta omega_n s + omega_n^2`` when
+    ``kp = J omega_n^2`` and ``kd = 2 zeta omega_n J``.
+
+    Parameters
+    ----------
+    inertia : array_like, shape (2,)
+        Nominal joint inertias ``J_1, J_2`` in kg·m² (e.g. the mean diagonal of ``M(q)``).
+    omega_n : float
+        Natural frequency in rad/s.
+    zeta : float
+        Damping ratio.
+
+    Returns
+    -------
+    kp : ndarray, shape (2,)
+        Proportional gains in N·m/rad.
+    kd : ndarray, shape (2,)
+        Derivative gains in N·m·s/rad.
+
+    Raises
+    ------
+    ValueError
+        If an inertia, ``omega_n`` or ``zeta`` is not finite and positive.
+    """
+    J = _check_pair("inertia", inertia, "kg·m²")
+    omega_n = V.real(omega_n, "omega_n", positive=True, unit="(rad/s)")
+    zeta = V.real(zeta, "zeta", positive=True)
+    if omega_n > 1e100 or zeta > 1e100:
+        raise ValueError(f"omega_n and zeta must be below 1e100, got {omega_n!r}, {zeta!r}")
+    return J * omega_n**2, 2.0 * zeta * omega_n * J
+
+
+#: Default relative tolerance below which the two poles of a row count as one
+#: (:func:`minimal_loop_matrices`).
+POLE_MERGE_RTOL = 1e-4
+
+
+def _check_rtol(rtol, name="rtol"):
+    rtol = V.real(rtol, name)
+    if not 0 <= rtol < 1:
+        raise ValueError(f"{name} must be a number in [0, 1), got {rtol!r}")
+    return float(rtol)
+
+
+def minimal_loop_matrices(model, rtol=POLE_MERGE_RTOL):
+    """Realisation of a 2 × 2 integrator-lag plant without hidden (cancelled) modes.
+
+    States: the two outputs ``q1, q2`` (relative to their initial values), then one rate
+    ``v`` per distinct (row, pole) with a non-zero gain, ``v' = -b v + sum_j a_ij u_j``
+    over the elements of that row sharing the pole, and ``q_i' = sum v`` over row i.
+
+    Parameters
+    ----------
+    model : MimoIntegratorLag
+        The plant.
+    rtol : float
+        The two poles of a row are one pole when ``|b_i1 - b_i2| <= rtol max(|b_i1|,
+        |b_i2|)``.  Two elements ``a_1/(s(s+b_1))``, ``a_2/(s(s+b_2))`` of one row differ
+        from a common-pole pair by terms of relative size ``|b_1 - b_2| / |s + b|``; below
+        ``rtol`` the second rate state is a near pole-zero cancellation that the output
+        hardly sees, and a realisation that keeps it reports a mode of the fit's round-off,
+        not of the plant (a fitted row with poles equal to 1e-6 would otherwise keep an
+        open-loop pole that no feedback moves).  The default ``1e-4`` lies far above the
+        fit's numerical precision and far below what records fitted to a few percent can
+        resolve.  ``rtol = 0`` merges exactly equal poles only.
+
+    Returns
+    -------
+    A : ndarray, shape (n, n)
+    B : ndarray, shape (n, 2)
+    Cq, Cv : ndarray, shape (2, n)
+        ``q = Cq x`` and ``q' = Cv x``; ``n`` is 2 plus the number of rate states (at most
+        6).
+    rate_state : ndarray of int, shape (2,)
+        Per output, the index of the rate state that carries an initial rate ``q_i'(0)``
+        (the state of ``P_ii``, or of the row's only rate state; -1 for a row without rate
+        states, whose output cannot move).
+
+    Raises
+    ------
+    TypeError
+        If ``model`` is not a :class:`MimoIntegratorLag`.
+    ValueError
+        If ``rtol`` is not in [0, 1).
+    """
+    model = _check_model(model)
+    rtol = _check_rtol(rtol)
+    rates = []  # (row, pole, gains per input, carries the row's initial rate)
+    for i in range(2):
+        b1, b2 = model.b[i]
+        a_row = model.a[i]
+        if not np.any(a_row != 0):
+            continue
+        if np.all(a_row != 0) and abs(b1 - b2) <= rtol * max(abs(b1), abs(b2)):
+            rates.append((i, 0.5 * (b1 + b2), a_row.copy(), True))  # one pole for the row
+            continue
+        for j in range(2):
+            if a_row[j] != 0:
+                gains = np.zeros(2)
+                gains[j] = a_row[j]
+                rates.append((i, model.b[i, j], gains, j == i or a_row[i] == 0))
+    n = 2 + len(rates)
+    A = np.zeros((n, n))
+    B = np.zeros((n, 2))
+    Cq = np.zeros((2, n))
+    Cv = np.zeros((2, n))
+    Cq[0, 0] = Cq[1, 1] = 1.0
+    rate_state = np.full(2, -1)
+    for k, (i, b, gains, carries) in enumerate(rates, start=2):
+        A[i, k] = 1.0
+        A[k, k] = -b
+        B[k] = gains
+        Cv[i, k] = 1.0
+        if carries:
+            rate_state[i] = k
+    return A, B, Cq, Cv, rate_state
+
+
+def _closed_loop_matrix(A, B, Cq, Cv, kp, kd):
+    """``x' = (A - B (Kp Cq + Kd Cv)) x + B w`` with ``w = Kp (r - q0) + Kd r'``."""
+    return A - B @ (kp[:, None] * Cq + kd[:, None] * Cv)
+
+
+def _check_model(model, name="model"):
+    if not isinstance(model, MimoIntegratorLag):
+        raise TypeError(f"{name} must be a MimoIntegratorLag, got {type(model).__name__}")
+    return model
+
+
+def pd_loop_poles(model, kp, kd, rtol=POLE_MERGE_RTOL):
+    """Poles of the linear plant under diagonal PD control, ``u = Kp (r - q) + Kd (r' - q')``.
+
+    Parameters
+    ----------
+    model : MimoIntegratorLag
+        The 2 × 2 plant.
+    kp : array_like, shape (2,)
+        Proportional gains in N·m/rad (joint 1, joint 2), positive.
+    kd : array_like, shape (2,)
+        Derivative gains in N·m·s/rad, positive.
+    rtol : float
+        Relative tolerance below which the two poles of a row are one
+        (:func:`minimal_loop_matrices`).
+
+    Returns
+    -------
+    ndarray, complex
+        Closed-loop poles in rad/s of the realisation of :func:`minimal_loop_matrices`,
+        which has no hidden modes: an element with ``a_ij = 0`` contributes no state, and
+        the two elements of a row with (relatively) equal poles share one.  Otherwise there
+        are six.  The loop is stable when all real parts are negative.
+
+    Raises
+    ------
+    ValueError
+        For gains that are not two finite positive numbers each, or a bad ``rtol``.
+    """
+    model = _check_model(model)
+    kp, kd = _check_gains(kp, kd)
+    A, B, Cq, Cv, _ = minimal_loop_matrices(model, rtol)
+    return np.linalg.eigvals(_closed_loop_matrix(A, B, Cq, Cv, kp, kd))
+
+
+@dataclass(frozen=True)
+class ClosedLoopValidation:
+    """Tracking errors of a reference motion under PD control: truth and linear models.
+
+    Attributes
+    ----------
+    motion : str
+        Name of the reference trajectory.
+    t : ndarray, shape (N,)
+        Time in s.
+    reference : ndarray, shape (N, 2)
+        Reference joint angles ``r`` in rad.
+    e_truth : ndarray, shape (N, 2)
+        Tracking error ``r - q`` of the truth (the nonlinear arm) in rad.
+    e_models : dict
+        Model name -> tracking error (N, 2) in rad of that linear model's closed loop.
+    poles : dict
+        Model name -> closed-loop poles (:func:`pd_loop_poles`), rad/s.
+    """
+
+    motion: str
+    t: np.ndarray
+    reference: np.ndarray
+    e_truth: np.ndarray
+    e_models: dict
+    poles: dict
+
+    def coverage(self, names=None):
+        """Fraction of samples at which the truth's error lies inside the models' envelope.
+
+        Parameters
+        ----------
+        names : sequence of str, optional
+            Models spanning the envelope (default: all of :attr:`e_models`).
+
+        Returns
+        -------
+        ndarray, shape (2,)
+            Per joint, the fraction of samples with ``min_m e_m <= e_truth <= max_m e_m``
+            (``m`` over the models), in [0, 1].  1 means the family's predicted errors
+            bracket the arm's at every instant.
+
+        Raises
+        ------
+        ValueError
+            If a name is not among the models or none is given.
+        """
+        if names is not None and (isinstance(names, (str, bytes)) or not isinstance(
+                names, (list, tuple, np.ndarray)) or (isinstance(names, np.ndarray)
+                                                         and names.ndim == 0)):
+            raise TypeError(f"names must be a sequence of model names, got {type(names).__name__}")
+        names = list(self.e_models) if names is None else list(names)
+        unknown = [n for n in names if not isinstance(n, str) or n not in self.e_models]
+        if unknown or not names:
+            raise ValueError(f"names must be a non-empty subset of {list(self.e_models)}, "
+                             f"got {names}")
+        stack = np.stack([self.e_models[n] for n in names])
+        inside = (stack.min(axis=0) <= self.e_truth) & (self.e_truth <= stack.max(axis=0))
+        return inside.mean(axis=0)
+
+    def table(self):
+        """One row per model: fit of its error to the truth's, and the peak errors.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Columns ``motion, model, stable, max_pole_real, fit_e1, fit_e2, peak_e1,
+            peak_e2, peak_truth1, peak_truth2``: ``fit_ej`` is :func:`fit_percent` of the
+            model's error of joint j against the truth's,
+            ``100 (1 - ||e_lin - e_nl|| / ||e_nl - mean e_nl||)``; peaks are ``max |e|`` in
+            rad; ``max_pole_real`` is the largest real part of the model's closed-loop poles
+            in rad/s and ``stable`` is true when it is negative.
+        """
+        peak_nl = np.max(np.abs(self.e_truth), axis=0)
+        rows = []
+        for name, e in self.e_models.items():
+            fits = [fit_percent(self.e_truth[:, j], e[:, j]) for j in range(2)]
+            peak = np.max(np.abs(e), axis=0)
+            worst = float(np.max(self.poles[name].real))
+            rows.append((self.motion, name, worst < 0, worst, *fits, *peak, *peak_nl))
+        return pd.DataFrame(rows, columns=["motion", "model", "stable", "max_pole_real",
+                                           "fit_e1", "fit_e2", "peak_e1", "peak_e2",
+                                           "peak_truth1", "peak_truth2"])
+
+
+def _reference(trajectory):
+    for attr in ("t", "q", "qd", "qdd", "name"):
+        if not hasattr(trajectory, attr):
+            raise TypeError(f"trajectory must be a qftlab.paths.Trajectory (lacks {attr!r})")
+    t = V.as_array(trajectory.t, "trajectory.t", float, "sample times in s")
+    h = _uniform_step(t, "trajectory.t")
+    arrays = []
+    for attr in ("q", "qd", "qdd"):
+        arr = V.as_array(getattr(trajectory, attr), f"trajectory.{attr}", float, "joint data")
+        if arr.shape != (t.size, 2) or not np.all(np.isfinite(arr)):
+            raise ValueError(f"trajectory.{attr} must be finite with shape ({t.size}, 2)")
+        arrays.append(arr)
+    return t, h, *arrays
+
+
+def _check_state(value, name, default):
+    if value is None:
+        return np.array(default, dtype=float)
+    arr = V.as_array(value, name, float, "two finite numbers (joint 1, joint 2)")
+    if arr.shape != (2,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be two finite numbers (joint 1, joint 2) or None, "
+                         f"got {value!r}")
+    return arr
+
+
+def _padded_loops(models, kp, kd, rtol):
+    """Closed-loop ``A`` (K, 6, 6) and ``B`` (K, 6, 2) of every model, and per model the
+    rate states that carry the initial rates; realisations of fewer than six states are
+    padded with states that nothing drives and nothing reads."""
+    A_cl = np.zeros((len(models), 6, 6))
+    B_all = np.zeros((len(models), 6, 2))
+    rate_states = []
+    for k, m in enumerate(models):
+        A, B, Cq, Cv, rs = minimal_loop_matrices(m, rtol)
+        n = A.shape[0]
+        A_cl[k, :n, :n] = _closed_loop_matrix(A, B, Cq, Cv, kp, kd)
+        B_all[k, :n] = B
+        rate_states.append(rs)
+    return A_cl, B_all, rate_states
+
+
+def _initial_rates(x0, rate_state, qd0, name):
+    for i in range(2):
+        if rate_state[i] >= 0:
+            x0[rate_state[i]] = qd0[i]
+        elif qd0[i] != 0:
+            raise ValueError(f"{name} has no path to output {i + 1} (a_{i + 1}1 = a_{i + 1}2 "
+                             f"= 0), so it cannot start with the rate qd0[{i}] = {qd0[i]:g}")
+
+
+def closed_loop_validation(plant, models, trajectory, kp, kd, method="DOP853", rtol=1e-8,
+                           atol=1e-10, q0=None, qd0=None, merge_rtol=POLE_MERGE_RTOL):
+    """Track a reference with diagonal PD control on the truth and on linear models.
+
+    The truth is driven by ``tau = G(q) + Kp (r - q) + Kd (r' - q')`` (gravity compensated,
+    so the PD part is the input ``u = tau - G(q)`` of the identification), every linear
+    2 × 2 model by ``u = Kp (r - q) + Kd (r' - q')``.  All loops start from the same state
+    ``q(0) = q0``, ``q'(0) = qd0`` (by default on the reference, ``r(0)``, ``r'(0)``).  The
+    tracking errors ``e = r - q`` are compared at the samples of the trajectory.
+
+    Parameters
+    ----------
+    plant : qftlab.robot.TwoLinkArm or MimoIntegratorLag
+        The truth.  A ``TwoLinkArm`` is simulated with :func:`qftlab.simulate.simulate`
+        under the torque law above.  A ``MimoIntegratorLag`` (an exactly linear truth, for
+        checks) is integrated with ``scipy.integrate.solve_ivp`` under ``u``.  In both cases
+        ``r`` and ``r'`` are cubic Hermite interpolants of the samples (``q, qd`` and
+        ``qd, qdd``), so the adaptive integrator sees a smooth reference.
+    models : dict
+        Name -> :class:`MimoIntegratorLag`, at least one.
+    trajectory : qftlab.paths.Trajectory
+        Reference ``r`` with rates and accelerations, uniformly sampled; it need not start
+        at rest.
+    kp : array_like, shape (2,)
+        Proportional gains in N·m/rad, positive (e.g. from :func:`pd_gains`).
+    kd : array_like, shape (2,)
+        Derivative gains in N·m·s/rad, positive.
+    method, rtol, atol :
+        Integrator of the truth (``solve_ivp`` method and tolerances).  The default explicit
+        ``"DOP853"`` suits loops of moderate bandwidth; use ``"Radau"`` for stiff loops.
+    q0 : array_like, shape (2,), optional
+        Initial joint angles in rad of every loop; default ``r(0)``.
+    qd0 : array_like, shape (2,), optional
+        Initial joint rates in rad/s of every loop; default ``r'(0)``.  In a linear model
+        the initial rate of output i is carried by the rate state of ``P_ii`` (the row's
+        common rate state when its two poles are one); with ``b_i1 != b_i2`` this is a
+        convention, since ``q'(0)`` does not fix how the rate splits between the elements.
+    merge_rtol : float
+        Realisation of the linear models and their poles: :func:`minimal_loop_matrices`.
+
+    Returns
+    -------
+    ClosedLoopValidation
+        Errors of the truth and of every model, closed-loop poles; ``.table()`` gives the
+        fit percentages and peak errors.
+
+    Raises
+    ------
+    ValueError
+        For gains that are not two finite positive numbers each, an empty ``models``, a
+        trajectory that is not uniformly sampled or has wrong shapes, a bad ``q0``/``qd0``,
+        or an initial rate for an output that a model cannot move.
+    TypeError
+        For a ``plant`` or a model of the wrong type.
+    qftlab.simulate.SimulationError
+        If the integration of the truth fails or the nonlinear closed loop diverges.
+
+    Notes
+    -----
+    The linear models are simulated together and exactly for the same cubic Hermite
+    reference (a cubic-hold discretisation of each model's closed loop, then a vectorised
+    doubling scan over the samples, no loop over time), so the linear and the true loops
+    differ only by the plant and the truth's integration tolerance.  Each model is
+    realised without near-cancelled modes (:func:`minimal_loop_matrices`), the same
+    realisation whose poles are reported.  A linear closed loop that is unstable is
+    simulated as it is (its error grows); the ``stable`` column of the table flags it.
+    """
+    kp, kd = _check_gains(kp, kd)
+    V.string(method, "method")
+    rtol = V.real(rtol, "rtol", positive=True)
+    atol = V.real(atol, "atol", positive=True)
+    _check_rtol(merge_rtol, "merge_rtol")
+    if not isinstance(models, dict) or not models:
+        raise ValueError("models must be a non-empty dict name -> MimoIntegratorLag")
+    for name, model in models.items():
+        _check_model(model, f"models[{name!r}]")
+    t, h, r, rd, rdd = _reference(trajectory)
+    q0 = _check_state(q0, "q0", r[0])
+    qd0 = _check_state(qd0, "qd0", rd[0])
+    w = kp * (r - q0) + kd * rd  # (N, 2), the reference part of the PD law, and its rate
+    wd = kp * rd + kd * rdd
+    r_of = CubicHermiteSpline(t, r, rd, axis=0)
+    rd_of = CubicHermiteSpline(t, rd, rdd, axis=0)
+
+    # the linear models, all at once; states relative to q0
+    A_cl, B_all, rate_states = _padded_loops(models.values(), kp, kd, merge_rtol)
+    x0 = np.zeros((len(models), 6))
+    for k, (name, rs) in enumerate(zip(models, rate_states, strict=True)):
+        _initial_rates(x0[k], rs, qd0, f"models[{name!r}]")
+    x = _simulate_lti(A_cl, B_all, h, np.broadcast_to(w, (len(models), *w.shape)), x0,
+                      wd=np.broadcast_to(wd, (len(models), *wd.shape)))
+    e_models = {name: r - q0 - x[k, :, :2] for k, name in enumerate(models)}
+    poles = {name: pd_loop_poles(m, kp, kd, merge_rtol) for name, m in models.items()}
+
+    # the truth
+    if isinstance(plant, TwoLinkArm):
+        def law(tt, q, qd):
+            return plant.gravity(q) + kp * (r_of(tt) - q) + kd * (rd_of(tt) - qd)
+
+        out = simulate(plant, law, (t[0], t[-1]), q0, qd0, t_eval=t, method=method,
+                       rtol=rtol, atol=atol)
+        q_truth = out[["q1", "q2"]].to_numpy()
+    elif isinstance(plant, MimoIntegratorLag):
+        A, B, Cq, Cv, rs = minimal_loop_matrices(plant, merge_rtol)
+
+        def rhs(tt, z):
+            u = kp * (r_of(tt) - q0 - Cq @ z) + kd * (rd_of(tt) - Cv @ z)
+            return A @ z + B @ u
+
+        z0 = np.zeros(A.shape[0])
+        _initial_rates(z0, rs, qd0, "plant")
+        sol = solve_ivp(rhs, (t[0], t[-1]), z0, method=method, t_eval=t, rtol=rtol, atol=atol)
+        if sol.status != 0:
+            raise SimulationError(f"the linear truth could not be integrated: {sol.message}")
+        q_truth = q0 + sol.y[:2].T
+    else:
+        raise TypeError(f"plant must be a TwoLinkArm or a MimoIntegratorLag, got "
+                        f"{type(plant).__name__}")
+    return ClosedLoopValidation(motion=str(trajectory.name), t=t, reference=r,
+                                e_truth=r - q_truth, e_models=e_models, poles=poles)

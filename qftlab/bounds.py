@@ -825,6 +825,38 @@ def _loop_response(L0, omega) -> np.ndarray:
     return arr
 
 
+def _phase_bracket(phases: np.ndarray, ph: np.ndarray):
+    """The two grid phases around each loop phase ``ph`` (deg, wrapped): indices ``j0, j1``
+    into ``phases`` and the linear weight ``t`` in [0, 1] of ``j1`` (the grid wraps at 360°).
+    One implementation for :func:`check_loop` and the gain solve of :mod:`qftlab.design`."""
+    order = np.argsort(phases)
+    g_s = phases[order]
+    ext = np.concatenate([g_s, g_s[:1] + 360.0])
+    pos = np.clip(np.searchsorted(ext, ph, side="right") - 1, 0, g_s.size - 1)
+    ph_c = np.where(ph < g_s[0], ph + 360.0, ph)
+    pos = np.where(ph < g_s[0], g_s.size - 1, pos)
+    j0, j1 = order[pos], order[(pos + 1) % g_s.size]
+    t = np.clip((ph_c - ext[pos]) / (ext[pos + 1] - ext[pos]), 0.0, 1.0)
+    return j0, j1, t
+
+
+def _loop_margins(bounds: Bounds, L: np.ndarray):
+    """Phase (deg), magnitude (dB) and signed margin (dB) of the complex loop ``L`` at
+    ``bounds.omega``: the numbers of :func:`check_loop`, numpy only (no checks)."""
+    ph = wrap_phase(np.degrees(np.angle(L)))
+    mag = 20.0 * np.log10(np.abs(L))
+    j0, j1, t = _phase_bracket(bounds.phases, ph)
+    rows = np.arange(bounds.omega.size)
+    d0 = _signed_distance(bounds.lo[rows, j0], bounds.hi[rows, j0], mag)
+    d1 = _signed_distance(bounds.lo[rows, j1], bounds.hi[rows, j1], mag)
+    finite = np.isfinite(d0) & np.isfinite(d1)
+    with np.errstate(invalid="ignore"):
+        interp = (1 - t) * d0 + t * d1
+    nearest = np.where(t < 0.5, d0, d1)
+    margin = np.where(finite, interp, nearest)
+    return ph, mag, np.where(bounds.active, margin, np.inf)
+
+
 def check_loop(bounds: Bounds, L0, templates: TemplateSet | None = None) -> pd.DataFrame:
     """Margins of a nominal loop against bounds, per design frequency.
 
@@ -869,29 +901,7 @@ def check_loop(bounds: Bounds, L0, templates: TemplateSet | None = None) -> pd.D
                 f"a family member's loop passes through the critical point -1 at "
                 f"omega={w[i]:g} rad/s: the closed loop is unbounded there"
             )
-    ph = wrap_phase(np.degrees(np.angle(L)))
-    mag = 20.0 * np.log10(np.abs(L))
-    grid = bounds.phases
-    order = np.argsort(grid)
-    g_s = grid[order]
-    ext = np.concatenate([g_s, g_s[:1] + 360.0])
-    pos = np.searchsorted(ext, ph, side="right") - 1
-    pos = np.clip(pos, 0, g_s.size - 1)
-    ph_c = np.where(ph < g_s[0], ph + 360.0, ph)
-    pos = np.where(ph < g_s[0], g_s.size - 1, pos)
-    j0 = order[pos]
-    j1 = order[(pos + 1) % g_s.size]
-    step = ext[pos + 1] - ext[pos]
-    t = np.clip((ph_c - ext[pos]) / step, 0.0, 1.0)
-    rows = np.arange(w.size)
-    d0 = _signed_distance(bounds.lo[rows, j0], bounds.hi[rows, j0], mag)
-    d1 = _signed_distance(bounds.lo[rows, j1], bounds.hi[rows, j1], mag)
-    finite = np.isfinite(d0) & np.isfinite(d1)
-    with np.errstate(invalid="ignore"):
-        interp = (1 - t) * d0 + t * d1
-    nearest = np.where(t < 0.5, d0, d1)
-    margin = np.where(finite, interp, nearest)
-    margin = np.where(bounds.active, margin, np.inf)
+    ph, mag, margin = _loop_margins(bounds, L)
     return pd.DataFrame(
         {
             "omega": w,

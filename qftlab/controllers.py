@@ -34,25 +34,18 @@ from dataclasses import asdict, dataclass
 import control
 import numpy as np
 
+from . import _validate as V
+
 __all__ = ["PID", "LagLead", "Prefilter", "from_dict"]
 
 
 def _finite(name: str, value, *, positive=False, nonnegative=False, allow_inf=False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
-    v = float(value)
-    if math.isnan(v) or (math.isinf(v) and not allow_inf):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    if positive and not v > 0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
-    if nonnegative and not v >= 0:
-        raise ValueError(f"{name} must be >= 0, got {value!r}")
-    return v
+    return V.real(value, name, positive=positive, nonnegative=nonnegative, allow_inf=allow_inf)
 
 
 def _omega(omega) -> np.ndarray:
-    w = np.asarray(omega, dtype=float)
-    if not np.all(np.isfinite(w)) or np.any(w < 0):
+    w = V.real_array(omega, "omega", nonempty=False, what="frequencies in rad/s (numbers >= 0)")
+    if np.any(w < 0):
         raise ValueError("omega must hold finite frequencies >= 0 (rad/s)")
     return w
 

@@ -44,8 +44,19 @@ import numpy as np
 import pandas as pd
 from scipy import optimize
 
+from . import _validate as V
 from . import bounds as _bounds
+from ._poly import (
+    characteristic,
+    companion_roots,
+    polyadd,
+    polymul,
+    polyval,
+    stack_coefficients,
+    tf_coefficients,
+)
 from .controllers import PID, LagLead, Prefilter
+from .plant import check_frequencies
 from .templates import TemplateSet, wrap_phase
 
 __all__ = [
@@ -74,32 +85,8 @@ class InfeasibleDesignError(ValueError):
 
 
 # ---------------------------------------------------------------------- polynomials
-def _polymul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Batched polynomial product along the last axis (highest power first)."""
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    shape = np.broadcast_shapes(a.shape[:-1], b.shape[:-1])
-    out = np.zeros(shape + (a.shape[-1] + b.shape[-1] - 1,))
-    for i in range(a.shape[-1]):
-        out[..., i:i + b.shape[-1]] += a[..., i:i + 1] * b
-    return out
-
-
-def _polyadd(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    n = max(a.shape[-1], b.shape[-1])
-    pad = [(0, 0)] * (a.ndim - 1)
-    a = np.pad(a, pad + [(n - a.shape[-1], 0)])
-    pad = [(0, 0)] * (b.ndim - 1)
-    b = np.pad(b, pad + [(n - b.shape[-1], 0)])
-    return a + b
-
-
-def _polyval(c: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """``c`` (..., k) at ``s`` (m,) → (..., m)."""
-    out = np.zeros(c.shape[:-1] + s.shape, complex)
-    for j in range(c.shape[-1]):
-        out = out * s + c[..., j:j + 1]
-    return out
+# batched polynomial arithmetic lives in qftlab._poly (shared with analysis and mimo)
+_polymul, _polyadd, _polyval = polymul, polyadd, polyval
 
 
 def hurwitz_stable(coeffs) -> np.ndarray:
@@ -118,9 +105,24 @@ def hurwitz_stable(coeffs) -> np.ndarray:
         column of the Routh array (a root on or symmetric about the imaginary axis) counts as
         not stable.
     """
-    c = np.asarray(coeffs, dtype=float)
+    c = V.real_array(coeffs, "coeffs", what="polynomial coefficients (..., k), highest power "
+                     "first")
     if c.ndim == 0 or c.shape[-1] < 1:
         raise ValueError("coeffs must have at least one coefficient along the last axis")
+    return _hurwitz(c)
+
+
+def _hurwitz(c: np.ndarray) -> np.ndarray:
+    """:func:`hurwitz_stable` without the argument check (the gain search calls it many
+    times on arrays it built itself).
+
+    The gain search needs only a yes/no per member, many times per candidate shape: the
+    Routh array answers that with a few vectorised row operations, much faster than
+    eigenvalues. Where the poles themselves are reported (:meth:`Family.max_pole_real`,
+    :func:`qftlab.analysis.closed_loop_poles`) they come from the companion-matrix
+    eigenvalues of :func:`qftlab._poly.companion_roots`; ``tests/test_design.py`` checks
+    that the two agree.
+    """
     c = c * np.sign(c[..., :1])
     n = c.shape[-1] - 1
     ok = c[..., 0] > 0
@@ -146,15 +148,76 @@ def hurwitz_stable(coeffs) -> np.ndarray:
 
 def _roots_max_real(char: np.ndarray) -> np.ndarray:
     """Largest real part of the roots of each row (companion-matrix eigenvalues)."""
-    lead = char[:, :1]
-    monic = char[:, 1:] / lead
-    deg = monic.shape[1]
-    comp = np.zeros((char.shape[0], deg, deg))
-    comp[:, 0, :] = -monic
-    if deg > 1:
-        i = np.arange(deg - 1)
-        comp[:, i + 1, i] = 1.0
-    return np.linalg.eigvals(comp).real.max(axis=1)
+    return companion_roots(char).real.max(axis=1)
+
+
+def _family(family, name: str = "family") -> Family:
+    return V.instance(family, Family, name, "a qftlab.design.Family (see Family.from_builder)")
+
+
+def _controller_arg(controller, name: str = "controller"):
+    """A PID, LagLead, Prefilter or SISO transfer function (callable at s, with tf())."""
+    if isinstance(controller, (PID, LagLead, Prefilter)):
+        return controller
+    if isinstance(controller, control.TransferFunction):
+        if controller.ninputs != 1 or controller.noutputs != 1:
+            raise ValueError(f"{name} must be SISO, got {controller.noutputs} x "
+                             f"{controller.ninputs}")
+        return controller
+    raise TypeError(f"{name} must be a PID, LagLead, Prefilter or SISO "
+                    f"control.TransferFunction, got {type(controller).__name__}")
+
+
+def _model(tf, name: str):
+    if not isinstance(tf, control.TransferFunction) or tf.ninputs != 1 or tf.noutputs != 1:
+        raise TypeError(f"{name} must be a SISO control.TransferFunction (a tracking model), "
+                        f"got {type(tf).__name__}")
+    return tf
+
+
+def _members(members, n: int, name: str = "members"):
+    """``None``, a slice, or an index array/boolean mask of family members."""
+    if members is None or isinstance(members, slice):
+        return members
+    if isinstance(members, (str, bytes, float, complex, Mapping)):
+        raise TypeError(f"{name} must be member indices or a boolean mask, got "
+                        f"{type(members).__name__}")
+    try:
+        idx = np.atleast_1d(np.arange(n)[members])
+    except (IndexError, TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must select members in 0..{n - 1}: {exc}") from None
+    if idx.ndim != 1 or idx.size == 0:
+        raise ValueError(f"{name} must select at least one member, got shape {idx.shape}")
+    return idx
+
+
+def _range(value, name: str, positive: bool = False, unit: str = "") -> tuple[float, float]:
+    """``(lo, hi)``, finite, ``lo < hi`` (and ``lo > 0`` if ``positive``)."""
+    if not isinstance(value, (list, tuple, np.ndarray)) or (isinstance(value, np.ndarray)
+                                                             and value.ndim == 0):
+        raise TypeError(f"{name} must be a pair (lo, hi){unit}, got {type(value).__name__}")
+    if len(value) != 2:
+        raise ValueError(f"{name} must be a pair (lo, hi){unit}, got {len(value)} values")
+    lo, hi = (V.real(v, name, unit=unit) for v in value)
+    if not (lo < hi and (lo > 0 or not positive)):
+        raise ValueError(f"{name} must be (lo, hi) with {'0 < ' if positive else ''}lo < hi"
+                         f"{unit}, got {tuple(value)!r}")
+    return lo, hi
+
+
+def _bounds_set(bounds, name: str = "bounds") -> dict:
+    """A compute_all result (with ``"combined"``) or one Bounds, as a dict."""
+    if isinstance(bounds, _bounds.Bounds):
+        return {"combined": bounds}
+    V.mapping(bounds, name, "a compute_all result (dict with 'combined') or a Bounds")
+    bset = dict(bounds)
+    if not isinstance(bset.get("combined"), _bounds.Bounds):
+        raise ValueError(f"{name} must have a 'combined' entry holding a Bounds (a "
+                         "compute_all result)")
+    for key, b in bset.items():
+        if not isinstance(b, _bounds.Bounds):
+            raise TypeError(f"{name}[{key!r}] must be a Bounds, got {type(b).__name__}")
+    return bset
 
 
 @dataclass(frozen=True)
@@ -180,14 +243,19 @@ class Family:
 
     def __post_init__(self):
         for name in ("num", "den"):
-            arr = np.atleast_2d(np.asarray(getattr(self, name), float))
-            if not np.all(np.isfinite(arr)):
-                raise ValueError(f"{name} must hold finite coefficients")
+            arr = np.atleast_2d(V.real_array(getattr(self, name), name, what="finite "
+                                             "coefficients (n_members, k), highest power first"))
+            if arr.ndim != 2:
+                raise ValueError(f"{name} must have shape (n_members, k), got {arr.shape}")
             object.__setattr__(self, name, arr)
         if self.num.shape[0] != self.den.shape[0]:
             raise ValueError("num and den must have one row per member")
         for name in ("nominal_num", "nominal_den"):
-            object.__setattr__(self, name, np.asarray(getattr(self, name), float).ravel())
+            arr = V.real_array(getattr(self, name), name, what="finite coefficients (k,)")
+            object.__setattr__(self, name, arr.ravel())
+        if self.boundary is not None:
+            object.__setattr__(self, "boundary", _members(self.boundary, self.num.shape[0],
+                                                          "boundary"))
 
     @classmethod
     def from_builder(cls, builder: Callable, templates: TemplateSet) -> Family:
@@ -197,21 +265,21 @@ class Family:
         two coefficient sequences, each entry a number or an array over the members, e.g.
         ``lambda a, b: ([a], [1, b, 0])`` for ``a/(s(s+b))``.
         """
+        V.callable_arg(builder, "builder", "builder(**params) -> (num, den)")
+        V.instance(templates, TemplateSet, "templates", "a qftlab.templates.TemplateSet")
         if not templates.params:
             raise ValueError("templates carry no sample parameters; build them with "
                              "qftlab.templates.templates")
         n = templates.n_samples
 
-        def stack(params, size):
-            num, den = builder(**params)
-            return (np.column_stack([np.broadcast_to(np.asarray(c, float), (size,)) for c in num]),
-                    np.column_stack([np.broadcast_to(np.asarray(c, float), (size,)) for c in den]))
-
-        num, den = stack({k: np.asarray(v, float) for k, v in templates.params.items()}, n)
-        nn, nd = stack({k: np.array([v], float) for k, v in templates.nominal_params.items()}, 1)
+        num, den = stack_coefficients(
+            builder, {k: np.asarray(v, float) for k, v in templates.params.items()}, n)
+        nn, nd = stack_coefficients(
+            builder, {k: np.array([v], float) for k, v in templates.nominal_params.items()}, 1)
         fam = cls(num, den, nn[0], nd[0], templates.boundary)
         check = fam.freqresp(templates.omega[:1])[0]
-        if not np.allclose(check, templates.response[0], rtol=1e-9, atol=0):
+        want = templates.response[0]
+        if check.shape != want.shape or not np.allclose(check, want, rtol=1e-9, atol=0):
             raise ValueError("builder does not reproduce the templates' responses; check the "
                              "parameter names and the coefficient order (highest power first)")
         return fam
@@ -221,35 +289,39 @@ class Family:
 
     def freqresp(self, omega, members=None) -> np.ndarray:
         """``P_k(jω)``, shape ``(n_omega, n_members)``."""
-        s = 1j * np.asarray(omega, float).ravel()
+        s = 1j * check_frequencies(omega)
+        members = _members(members, len(self))
         num, den = self.num, self.den
         if members is not None:
             num, den = num[members], den[members]
         return (_polyval(num, s) / _polyval(den, s)).T
 
     def nominal_freqresp(self, omega) -> np.ndarray:
-        s = 1j * np.asarray(omega, float).ravel()
+        """``P_0(jω)`` of the nominal plant, shape ``(n_omega,)``."""
+        s = 1j * check_frequencies(omega)
         return _polyval(self.nominal_num[None], s)[0] / _polyval(self.nominal_den[None], s)[0]
 
     def characteristic(self, cnum, cden, nominal=False) -> np.ndarray:
         """Closed-loop characteristic polynomials ``cden·den_k + cnum·num_k``."""
+        cnum = V.real_array(cnum, "cnum", what="controller numerator coefficients")
+        cden = V.real_array(cden, "cden", what="controller denominator coefficients")
+        V.instance(nominal, (bool, np.bool_), "nominal", "True or False")
+        for name, c in (("cnum", cnum), ("cden", cden)):
+            if c.ndim > 2 or (c.ndim == 2 and c.shape[0] not in (1, len(self))):
+                raise ValueError(f"{name} must have shape (k,) or (1 or n_members, k), got "
+                                 f"{c.shape}")
         num = self.nominal_num[None] if nominal else self.num
         den = self.nominal_den[None] if nominal else self.den
-        char = _polyadd(_polymul(np.atleast_2d(cden), den), _polymul(np.atleast_2d(cnum), num))
-        lead = np.abs(char).max(axis=0) > 0
-        return char[:, int(np.argmax(lead)):]
+        return characteristic(cnum, cden, num, den, rtol=0.0)
 
     def max_pole_real(self, controller) -> tuple[float, float]:
         """Largest closed-loop pole real part: (nominal, worst member), 1/s (eigenvalues)."""
-        cn, cd = _tf_coeffs(controller)
+        cn, cd = _tf_coeffs(_controller_arg(controller))
         return (float(_roots_max_real(self.characteristic(cn, cd, nominal=True))[0]),
                 float(_roots_max_real(self.characteristic(cn, cd)).max()))
 
 
-def _tf_coeffs(controller) -> tuple[np.ndarray, np.ndarray]:
-    tf = controller.tf() if hasattr(controller, "tf") else controller
-    num, den = control.tfdata(tf)
-    return np.ravel(num[0][0]).astype(float), np.ravel(den[0][0]).astype(float)
+_tf_coeffs = tf_coefficients  # (num, den) of a controller or transfer function
 
 
 # ---------------------------------------------------------------------- the gain solve
@@ -296,15 +368,8 @@ def _design_intervals(b: _bounds.Bounds, L_shape: np.ndarray, conservative: bool
     """
     ph = wrap_phase(np.degrees(np.angle(L_shape)))
     mag = 20 * np.log10(np.abs(L_shape))
-    grid = b.phases
-    order = np.argsort(grid)
-    g_s = grid[order]
-    ext = np.concatenate([g_s, g_s[:1] + 360.0])
-    pos = np.clip(np.searchsorted(ext, ph, side="right") - 1, 0, g_s.size - 1)
-    ph_c = np.where(ph < g_s[0], ph + 360.0, ph)
-    pos = np.where(ph < g_s[0], g_s.size - 1, pos)
-    j0, j1 = order[pos], order[(pos + 1) % g_s.size]
-    t = np.clip((ph_c - ext[pos]) / (ext[pos + 1] - ext[pos]), 0.0, 1.0)[:, None]
+    j0, j1, t = _bounds._phase_bracket(b.phases, ph)
+    t = t[:, None]
     rows = np.arange(b.omega.size)
     lo0, hi0, lo1, hi1 = b.lo[rows, j0], b.hi[rows, j0], b.lo[rows, j1], b.hi[rows, j1]
     act = b.active[:, None]
@@ -368,7 +433,7 @@ class _Problem:
         B = _polymul(num[None], np.vstack([fam.nominal_num[None], fam.num]))
         A, B = _polyadd(A, 0 * B), _polyadd(B, 0 * A)
         for _ in range(20):
-            if not math.isfinite(k) or hurwitz_stable(A + 10 ** (k / 20) * B).all():
+            if not math.isfinite(k) or _hurwitz(A + 10 ** (k / 20) * B).all():
                 return k, hf
             # raise the gain past the stability boundary, then past any bound again
             k = self._next_stable(A, B, k, k_hi)
@@ -381,7 +446,7 @@ class _Problem:
         """Smallest gain (dB) above ``k`` at which every member is stable: a 1 dB scan, then
         bisection to 1e-6 dB (a stable window narrower than the scan step can be missed)."""
         grid = np.arange(k, k_hi + 1.0, 1.0)
-        ok = hurwitz_stable(A[None] + (10 ** (grid / 20))[:, None, None] * B[None]).all(axis=1)
+        ok = _hurwitz(A[None] + (10 ** (grid / 20))[:, None, None] * B[None]).all(axis=1)
         if not ok.any():
             return math.inf
         i = int(np.argmax(ok))
@@ -390,7 +455,7 @@ class _Problem:
         a, b = float(grid[i - 1]), float(grid[i])
         while b - a > 1e-6:
             m = 0.5 * (a + b)
-            a, b = (a, m) if hurwitz_stable(A + 10 ** (m / 20) * B).all() else (m, b)
+            a, b = (a, m) if _hurwitz(A + 10 ** (m / 20) * B).all() else (m, b)
         return b
 
     def objective(self, x):
@@ -455,7 +520,7 @@ def gain_margins(bounds, L0) -> pd.DataFrame:
     pandas.DataFrame
         ``omega, phase_deg, mag_db, margin_db`` (combined) and ``margin_<spec>`` per spec.
     """
-    bset = bounds if isinstance(bounds, Mapping) else {"combined": bounds}
+    bset = _bounds_set(bounds)
     comb = bset["combined"]
     df = _bounds.check_loop(comb, L0)[["omega", "phase_deg", "mag_db", "margin_db"]]
     for name, b in bset.items():
@@ -466,7 +531,10 @@ def gain_margins(bounds, L0) -> pd.DataFrame:
 
 def robust_stability_peak(family: Family, controller, omega, members=None) -> float:
     """Worst ``|L_k/(1+L_k)|`` over members and frequencies (rad/s)."""
-    G = np.asarray(controller(1j * np.asarray(omega, float)), complex)
+    _family(family)
+    omega = check_frequencies(omega)
+    members = _members(members, len(family))
+    G = np.asarray(_controller_arg(controller)(1j * omega), complex)
     L = G[:, None] * family.freqresp(omega, members)
     return float(np.abs(L / (1 + L)).max())
 
@@ -583,16 +651,27 @@ def optimal_pid(
     """
     if not isinstance(templates, TemplateSet):
         raise TypeError("templates must be a qftlab.templates.TemplateSet")
-    bset = dict(bounds) if isinstance(bounds, Mapping) else {"combined": bounds}
-    if "combined" not in bset or not isinstance(bset["combined"], _bounds.Bounds):
-        raise TypeError("bounds must be a compute_all result (with 'combined') or a Bounds")
+    bset = _bounds_set(bounds)
     comb = bset["combined"]
     if comb.omega.shape != templates.omega.shape or not np.allclose(comb.omega, templates.omega):
         raise ValueError("bounds and templates must share the design frequencies")
     if not isinstance(family, Family):
         raise TypeError("family must be a qftlab.design.Family (see Family.from_builder)")
-    if structure not in ("pid", "pi", "pd"):
-        raise ValueError("structure must be 'pid', 'pi' or 'pd'")
+    V.choice(structure, "structure", ("pid", "pi", "pd"))
+    if stability_margin is not None:
+        stability_margin = V.real(stability_margin, "stability_margin")
+    dense_omega = None if dense_omega is None else check_frequencies(dense_omega,
+                                                                     name="dense_omega")
+    zero_range = None if zero_range is None else _range(zero_range, "zero_range", True,
+                                                        " (rad/s)")
+    gain_range_db = _range(gain_range_db, "gain_range_db", unit=" (dB)")
+    seed = V.integer(seed, "seed", minimum=0)
+    maxiter = V.integer(maxiter, "maxiter", minimum=1)
+    popsize = V.integer(popsize, "popsize", minimum=1)
+    if maxiter > 10**5 or popsize > 10**3:
+        raise ValueError(f"maxiter (<= 1e5) or popsize (<= 1000) too large: {maxiter}, "
+                         f"{popsize}")
+    V.instance(polish, (bool, np.bool_), "polish", "True or False")
     for name, b in bset.items():
         if name != "combined" and b.infeasible.any():
             raise InfeasibleDesignError(
@@ -695,6 +774,10 @@ class PrefilterDesign:
 
 
 def _band(family: Family, controller, tu, tl, omega):
+    _family(family)
+    _controller_arg(controller)
+    _model(tu, "tu")
+    _model(tl, "tl")
     G = np.asarray(controller(1j * omega), complex)
     L = G[:, None] * family.freqresp(omega)
     T_db = 20 * np.log10(np.abs(L / (1 + L)))
@@ -729,9 +812,10 @@ def design_prefilter(family: Family, controller, tu, tl, omega, p_range=None) ->
         prefilter can help there; the loop must be reshaped), or if no pair of poles gives a
         non-negative worst margin.
     """
-    w = np.asarray(omega, float).ravel()
-    if w.size < 2 or np.any(w <= 0) or not np.all(np.isfinite(w)):
+    w = check_frequencies(omega)
+    if w.size < 2:
         raise ValueError("omega must hold at least two positive frequencies (rad/s)")
+    pr = None if p_range is None else _range(p_range, "p_range", True, " (rad/s)")
     f_lo, f_hi = _band(family, controller, tu, tl, w)
     bad = f_lo > f_hi
     if bad.any():
@@ -739,9 +823,7 @@ def design_prefilter(family: Family, controller, tu, tl, omega, p_range=None) ->
         raise InfeasibleDesignError(
             f"tracking: the family's spread of |T| exceeds |Tu|/|Tl| by {f_lo[i] - f_hi[i]:.3g} dB "
             f"at omega={w[i]:.4g} rad/s; no prefilter can fix it, reshape the loop")
-    pr = (w[0], 100 * w[-1]) if p_range is None else tuple(map(float, p_range))
-    if not 0 < pr[0] < pr[1]:
-        raise ValueError(f"p_range must be (lo, hi) with 0 < lo < hi, got {p_range!r}")
+    pr = (w[0], 100 * w[-1]) if pr is None else pr
 
     def fdb(p1, p2):
         x = w / np.asarray(p1)[..., None]
@@ -796,12 +878,16 @@ def step_envelopes(family: Family, controller, prefilter, tu, tl, t, members=Non
         models' steps), and ``excess`` = the largest amount (absolute) by which any member
         leaves the band ``[min(lower, upper), max(lower, upper)]`` at that time (0: inside).
     """
-    t = np.asarray(t, float).ravel()
+    _family(family)
+    _model(tu, "tu")
+    _model(tl, "tl")
+    t = V.real_array(t, "t", what="a uniform time grid in s").ravel()
     if t.size < 2 or t[0] != 0 or not np.allclose(np.diff(t), t[1] - t[0], rtol=1e-9):
         raise ValueError("t must be a uniform time grid starting at 0 (s)")
-    cn, cd = _tf_coeffs(controller)
-    fn, fd = _tf_coeffs(prefilter)
-    idx = np.arange(len(family)) if members is None else np.asarray(members)
+    cn, cd = _tf_coeffs(_controller_arg(controller))
+    fn, fd = _tf_coeffs(_controller_arg(prefilter, "prefilter"))
+    members = _members(members, len(family))
+    idx = np.arange(len(family)) if members is None else members
     num = _polymul(_polymul(np.polymul(fn, cn)[None], family.num[idx]), np.ones((1, 1)))
     den = _polymul(fd[None], _polyadd(_polymul(cd[None], family.den[idx]),
                                       _polymul(cn[None], family.num[idx])))
@@ -861,7 +947,16 @@ def step_summary(env: pd.DataFrame, settling_time: float, band: float = 0.02) ->
         ``worst_after_settling`` (largest ``|y − 1|`` from then on), ``envelope_excess``
         (largest distance outside the models' band) and ``excess_time`` (s).
     """
+    V.instance(env, pd.DataFrame, "env", "a step_envelopes DataFrame")
+    need = {"t", "y_min", "y_max", "excess"}
+    if not need <= set(env.columns) or env.empty:
+        raise ValueError(f"env must be a non-empty step_envelopes table with columns "
+                         f"{sorted(need)}, has {list(env.columns)}")
+    settling_time = V.real(settling_time, "settling_time", unit="(s)")
+    band = V.real(band, "band", nonnegative=True)
     after = env["t"] >= settling_time
+    if not after.any():
+        raise ValueError(f"settling_time ({settling_time:g} s) is after the last time of env")
     dev = np.maximum(env["y_max"] - 1.0, 1.0 - env["y_min"])[after]
     k = int(np.argmax(env["excess"].to_numpy()))
     return {
@@ -891,6 +986,12 @@ def joint_record(controller, prefilter: Prefilter, margins: pd.DataFrame) -> dic
         :attr:`PIDDesign.margins`; ``inf`` (nothing forbidden at the loop's phase) is
         written as ``null``.
     """
+    V.instance(controller, (PID, LagLead), "controller", "a PID or LagLead")
+    V.instance(prefilter, Prefilter, "prefilter", "a Prefilter")
+    V.instance(margins, pd.DataFrame, "margins", "a DataFrame with omega and margin_db")
+    if not {"omega", "margin_db"} <= set(margins.columns):
+        raise ValueError(f"margins needs the columns omega and margin_db, has "
+                         f"{list(margins.columns)}")
     ll = controller if isinstance(controller, LagLead) else controller.as_lag_lead()
     if not ll.is_pid:
         raise ValueError("design.json holds PID controllers; give the a = inf limit")
@@ -910,6 +1011,8 @@ def design_document(joints: Mapping[int, dict], family: str = "paper", **extra) 
 
     ``extra`` entries (e.g. design and tracking frequencies, notes) are stored alongside.
     """
+    V.mapping(joints, "joints", "a mapping joint -> joint_record(...)")
+    V.string(family, "family")
     return {"family": family, "joints": {str(j): rec for j, rec in joints.items()}, **extra}
 
 
@@ -918,10 +1021,15 @@ def read_design(doc: dict) -> dict[int, tuple[PID, Prefilter]]:
     if not isinstance(doc, dict) or "joints" not in doc:
         raise ValueError("doc must be a design.json document with a 'joints' entry")
     out = {}
+    V.mapping(doc["joints"], "doc['joints']")
     for j, rec in doc["joints"].items():
-        p1, p2 = rec["prefilter_poles"]
-        out[int(j)] = (PID(rec["kp"], rec["ki"], rec["kd"]),
-                       Prefilter(p1, math.inf if p2 is None else p2))
+        try:
+            p1, p2 = rec["prefilter_poles"]
+            out[int(j)] = (PID(rec["kp"], rec["ki"], rec["kd"]),
+                           Prefilter(p1, math.inf if p2 is None else p2))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"doc['joints'][{j!r}] is not a joint record (kp, ki, kd, "
+                             f"prefilter_poles): {exc!r}") from None
     return out
 
 
@@ -938,27 +1046,11 @@ def loop_margins(b: _bounds.Bounds, L0) -> np.ndarray:
     L0 : array_like
         Complex nominal loop at ``b.omega``.
     """
-    L = np.asarray(L0, complex).ravel()
+    V.instance(b, _bounds.Bounds, "b", "a qftlab.bounds.Bounds")
+    L = V.complex_array(L0, "L0", what="the complex nominal loop at b.omega").ravel()
     if L.shape != b.omega.shape:
         raise ValueError(f"L0 must have one value per design frequency ({b.omega.size})")
-    ph = wrap_phase(np.degrees(np.angle(L)))
-    mag = 20.0 * np.log10(np.abs(L))
-    order = np.argsort(b.phases)
-    g_s = b.phases[order]
-    ext = np.concatenate([g_s, g_s[:1] + 360.0])
-    pos = np.clip(np.searchsorted(ext, ph, side="right") - 1, 0, g_s.size - 1)
-    ph_c = np.where(ph < g_s[0], ph + 360.0, ph)
-    pos = np.where(ph < g_s[0], g_s.size - 1, pos)
-    j0, j1 = order[pos], order[(pos + 1) % g_s.size]
-    t = np.clip((ph_c - ext[pos]) / (ext[pos + 1] - ext[pos]), 0.0, 1.0)
-    rows = np.arange(b.omega.size)
-    d0 = _bounds._signed_distance(b.lo[rows, j0], b.hi[rows, j0], mag)
-    d1 = _bounds._signed_distance(b.lo[rows, j1], b.hi[rows, j1], mag)
-    finite = np.isfinite(d0) & np.isfinite(d1)
-    with np.errstate(invalid="ignore"):
-        interp = (1 - t) * d0 + t * d1
-    margin = np.where(finite, interp, np.where(t < 0.5, d0, d1))
-    return np.where(b.active, margin, np.inf)
+    return _bounds._loop_margins(b, L)[2]
 
 
 def assess(controller, templates: TemplateSet, bounds, family: Family, dense_omega) -> dict:
@@ -983,6 +1075,10 @@ def assess(controller, templates: TemplateSet, bounds, family: Family, dense_ome
         closed-loop poles, by eigenvalues, in the open left half-plane), ``max_pole_real``
         (1/s) and ``max_T`` (worst ``|L_k/(1+L_k)|`` on the dense grid).
     """
+    V.instance(controller, (PID, LagLead), "controller", "a PID or LagLead")
+    V.instance(templates, TemplateSet, "templates", "a qftlab.templates.TemplateSet")
+    _family(family)
+    dense_omega = check_frequencies(dense_omega, name="dense_omega")
     pid = controller.pid_limit() if isinstance(controller, LagLead) else controller
     m = gain_margins(bounds, pid.freqresp(templates.omega) * templates.nominal)
     nominal, worst = family.max_pole_real(pid)
@@ -1006,7 +1102,8 @@ def prefilter_margin(family: Family, controller, prefilter: Prefilter, tu, tl, o
         ``worst_margin_db`` (negative: a member leaves the band), ``worst_omega`` (rad/s)
         and ``worst_side`` (``"lower"``, ``"upper"`` or ``"both"``).
     """
-    w = np.asarray(omega, float).ravel()
+    w = check_frequencies(omega)
+    V.instance(prefilter, Prefilter, "prefilter", "a Prefilter")
     f_lo, f_hi = _band(family, controller, tu, tl, w)
     F = 20 * np.log10(np.abs(prefilter.freqresp(w)))
     lower, upper = F - f_lo, f_hi - F

@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from . import _validate as V
 from . import bounds as _bounds
 from . import io as qio
 from . import plotting
@@ -47,6 +48,7 @@ from .design import (
     joint_record,
     loop_margins,
 )
+from .plant import check_frequencies
 from .specs import Spec
 from .templates import TemplateSet
 
@@ -105,6 +107,25 @@ class ShaperProblem:
     _cache: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self):
+        V.string(self.name, "name")
+        V.instance(self.templates, TemplateSet, "templates", "a qftlab.templates.TemplateSet")
+        V.callable_arg(self.spec_factory, "spec_factory",
+                       "spec_factory(stability_margin, disturbance_scale) -> list of Spec")
+        V.instance(self.family, Family, "family", "a qftlab.design.Family")
+        if self.tracking is not None and not (
+                isinstance(self.tracking, tuple) and len(self.tracking) == 2
+                and all(hasattr(m, "ninputs") and callable(m) for m in self.tracking)):
+            raise TypeError("tracking must be a pair (Tu, Tl) of control.TransferFunction")
+        if self.prefilter_omega is not None:
+            self.prefilter_omega = check_frequencies(self.prefilter_omega,
+                                                     name="prefilter_omega")
+        if self.paper is not None:
+            V.instance(self.paper, PID, "paper", "a qftlab.controllers.PID")
+        if self.optimum is not None:
+            V.instance(self.optimum, PIDDesign, "optimum", "a qftlab.design.PIDDesign")
+        for nm in ("dense_omega", "curve_omega"):
+            if getattr(self, nm) is not None:
+                setattr(self, nm, check_frequencies(getattr(self, nm), name=nm))
         w = self.templates.omega
         if self.dense_omega is None:
             self.dense_omega = np.logspace(np.log10(w[0]), np.log10(w[-1]), 200)
@@ -128,12 +149,14 @@ class ShaperProblem:
 
     def recompute_bounds(self, stability_margin: float, disturbance_scale: float) -> dict:
         """Bounds for new spec-panel values (``compute_all`` on the stored templates)."""
+        stability_margin = V.real(stability_margin, "stability_margin")
+        disturbance_scale = V.real(disturbance_scale, "disturbance_scale")
         if not stability_margin > 1:
             raise ValueError(f"stability_margin must be > 1, got {stability_margin!r}")
         if not disturbance_scale > 0:
             raise ValueError(f"disturbance_scale must be > 0, got {disturbance_scale!r}")
         specs = self.spec_factory(float(stability_margin), float(disturbance_scale))
-        if not all(isinstance(s, Spec) for s in specs):
+        if not isinstance(specs, (list, tuple)) or not all(isinstance(s, Spec) for s in specs):
             raise TypeError("spec_factory must return a list of qftlab.specs.Spec")
         names = [s.name for s in specs]
         if len(set(names)) != len(names) or "combined" in names:
@@ -184,8 +207,14 @@ def shaper_state(problem: ShaperProblem, K: float, T1: float, T2: float, a: floa
         ``curve`` (phase, magnitude arrays of ``L0`` on the curve grid) and ``points`` (at
         the design frequencies).
     """
-    ctrl = _controller(K, T1, T2, a, pid_limit)
-    pid = ctrl.pid_limit()
+    V.instance(problem, ShaperProblem, "problem", "a ShaperProblem")
+    V.instance(pid_limit, (bool, np.bool_), "pid_limit", "True or False")
+    try:
+        ctrl = _controller(K, T1, T2, a, pid_limit)
+        pid = ctrl.pid_limit()
+    except ValueError as exc:
+        raise ValueError(f"K, T1, T2, a = {K!r}, {T1!r}, {T2!r}, {a!r} give no finite "
+                         f"controller ({exc})") from None
     c = problem._cache
     w = problem.templates.omega
     G_curve = ctrl.freqresp(problem.curve_omega)
@@ -194,6 +223,8 @@ def shaper_state(problem: ShaperProblem, K: float, T1: float, T2: float, a: floa
     ph = ph - 360.0 * np.ceil(np.max(ph) / 360.0)
     mag = 20 * np.log10(np.abs(L_curve))
     L0 = L_curve[c["mark_index"]]
+    if not np.all(np.isfinite(L0)):
+        raise ValueError(f"K, T1, T2, a = {K!r}, {T1!r}, {T2!r}, {a!r} overflow the loop")
     bset = problem.bounds
     cols = {"omega": w, "margin_db": loop_margins(bset["combined"], L0)}
     for name, b in bset.items():
@@ -235,10 +266,12 @@ def _readout_html(state: dict, stability_margin: float) -> str:
                 else "<span style='color:#cf222e'>no</span>")
 
     rs_ok = state["max_T"] <= stability_margin + 1e-9
+    ctrl = state["controller"]
     return (
         "<table style='font-size:11px'><tr><th>ω (rad/s)</th><th>margin (dB)</th></tr>"
         + "".join(rows) + "</table>"
-        f"<div style='font-size:11px'>kp = {state['kp']:.5g}, ki = {state['ki']:.5g}, "
+        f"<div style='font-size:11px'>K = {ctrl.K:.5g}, T1 = {ctrl.T1:.5g} s, "
+        f"T2 = {ctrl.T2:.5g} s<br>kp = {state['kp']:.5g}, ki = {state['ki']:.5g}, "
         f"kd = {state['kd']:.5g}<br>high-frequency gain = {state['high_frequency_gain']:.5g}<br>"
         f"nominal stable: {yes(state['nominal_stable'])}, family stable: "
         f"{yes(state['family_stable'])}<br>max |T| over family (dense) = "
@@ -266,8 +299,17 @@ class LoopShaper:
                  extra_document=None, width=6.0, height=4.2):
         import ipywidgets as wd
 
+        V.mapping(problems, "problems", "a mapping key -> ShaperProblem")
         if not problems:
             raise ValueError("problems must hold at least one ShaperProblem")
+        V.string(family_label, "family_label")
+        if extra_document is not None:
+            V.mapping(extra_document, "extra_document")
+        if save_path is not None and not isinstance(save_path, (str, Path)):
+            raise TypeError(f"save_path must be a path (str or pathlib.Path), got "
+                            f"{type(save_path).__name__}")
+        width = V.real(width, "width", positive=True, unit="(inches)")
+        height = V.real(height, "height", positive=True, unit="(inches)")
         self.problems = dict(problems)
         for key, p in self.problems.items():
             if not isinstance(p, ShaperProblem):
@@ -276,6 +318,9 @@ class LoopShaper:
         self.family_label = family_label
         self.extra_document = dict(extra_document or {})
         self.values = {}  # per problem key: slider values
+        # slider values set from Python, kept exact while a browser only snaps them to the
+        # slider's step grid (the front end rounds a new value and sends the rounded one back)
+        self._exact = {}
         self._drawing = False
         keys = list(self.problems)
         self.joint = wd.ToggleButtons(options=[(self.problems[k].name, k) for k in keys],
@@ -383,7 +428,7 @@ class LoopShaper:
         return self.problems[self.joint.value]
 
     def current_values(self) -> dict:
-        v = {k: float(s.value) for k, s in self.sliders.items()}
+        v = {k: float(self._exact.get(k, s.value)) for k, s in self.sliders.items()}
         v["pid_limit"] = bool(self.pid_limit.value)
         return v
 
@@ -398,8 +443,25 @@ class LoopShaper:
         self._blit()
 
     def _on_slider(self, change=None):
+        if change is not None and self._snapped_echo(change):
+            return
         if not self._drawing:
             self.update()
+
+    def _snapped_echo(self, change) -> bool:
+        """Whether a slider change is a browser's rounding of a value set from Python to the
+        step grid (then the exact value stays in force); any other change ends the exact value.
+        """
+        name = next((k for k, s in self.sliders.items() if s is change["owner"]), None)
+        exact = self._exact.get(name)
+        if exact is None:
+            return False
+        s = change["owner"]
+        grid = s.min + round((math.log(exact, s.base) - s.min) / s.step) * s.step
+        if change["old"] == exact and abs(math.log(change["new"], s.base) - grid) < 1e-6:
+            return True
+        del self._exact[name]
+        return False
 
     def _on_joint(self, change=None):
         p = self.problem
@@ -458,6 +520,7 @@ class LoopShaper:
                     self.pid_limit.value = bool(v)
                 else:
                     self.sliders[name].value = float(v)
+                    self._exact[name] = float(v)
         finally:
             self._drawing = was
         if _update:

@@ -33,6 +33,15 @@ import control
 import numpy as np
 import pandas as pd
 
+from . import _validate as V
+from ._poly import (
+    companion_roots,
+    polyadd,
+    polymul,
+    polyval,
+    strip_leading,
+    tf_coefficients,
+)
 from .plant import ParameterSamples, ParametricPlant, check_frequencies
 from .templates import TemplateSet
 
@@ -86,17 +95,38 @@ def integrator_lag_coefficients(a, b) -> tuple[np.ndarray, np.ndarray]:
     num, den : numpy.ndarray
         Shapes ``a.shape + (3,)``, highest power first: ``[0, 0, a]`` and ``[1, b, 0]``.
     """
-    a, b = np.broadcast_arrays(np.asarray(a, float), np.asarray(b, float))
+    a = V.real_array(a, "a", nonempty=False, what="element gains (numbers)")
+    b = V.real_array(b, "b", nonempty=False, what="element poles in rad/s (numbers)")
+    try:
+        a, b = np.broadcast_arrays(a, b)
+    except ValueError:
+        raise ValueError(f"a and b must broadcast together, got shapes {a.shape} and "
+                         f"{b.shape}") from None
     zero = np.zeros_like(a)
     return np.stack([zero, zero, a], -1), np.stack([np.ones_like(a), b, zero], -1)
 
 
-def _horner(coef: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """Evaluate polynomials ``coef[..., k]`` (highest power first) at ``s`` (broadcast)."""
-    out = np.zeros(np.broadcast_shapes(coef.shape[:-1], s.shape), complex)
-    for k in range(coef.shape[-1]):
-        out = out * s + coef[..., k]
-    return out
+def _index(value, name: str, n: int, what: str = "index") -> int:
+    """A 0-based index in ``0..n-1``."""
+    k = V.integer(value, name)
+    if not 0 <= k < n:
+        raise ValueError(f"{name} must be {what} in 0..{n - 1}, got {k}")
+    return k
+
+
+def _nested(value, name: str, what: str) -> list:
+    """A nested sequence (rows of entries) as a list of lists."""
+    if (isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple, np.ndarray))
+            or (isinstance(value, np.ndarray) and value.ndim == 0)):
+        raise TypeError(f"{name} must be {what}, got {type(value).__name__}")
+    rows = []
+    for i, r in enumerate(value):
+        if (isinstance(r, (str, bytes)) or not isinstance(r, (list, tuple, np.ndarray))
+                or (isinstance(r, np.ndarray) and r.ndim == 0)):
+            raise TypeError(f"{name}[{i}] must be a row (a sequence) of {what}, got "
+                            f"{type(r).__name__}")
+        rows.append(list(r))
+    return rows
 
 
 def _check_square(shape, name: str) -> int:
@@ -202,14 +232,19 @@ class PlantMatrix:
         """
         from .paper import ElementInterval
 
-        rows = [list(r) for r in elements]
+        rows = _nested(elements, "elements", "an n x n nested sequence of element families")
         n = _check_square((len(rows), *{len(r) for r in rows}), "elements")
+        n_random = V.integer(n_random, "n_random", minimum=0)
+        if n_random > 10**6:
+            raise ValueError(f"n_random must be at most 10**6 random samples, got {n_random}")
+        seed = V.integer(seed, "seed", minimum=0)
+        V.instance(corners, (bool, np.bool_), "corners", "True or False")
+        V.choice(nominal, "nominal", ("nominal", "first"))
+        edge_points = V.integer(edge_points, "edge_points", minimum=0)
         plants, all_ab = [], True
         for i, r in enumerate(rows):
             for j, e in enumerate(r):
-                if e is None or (np.ndim(e) == 0 and not isinstance(e, (ParametricPlant,
-                                                                          ElementInterval))
-                                 and float(e) == 0.0):
+                if e is None or (V._is_real_number(e) and e == 0):
                     plants.append(None)
                     continue
                 if isinstance(e, ElementInterval):
@@ -322,8 +357,8 @@ class PlantMatrix:
         names : n × n nested sequence of str, optional
             Element names; default ``P11``, ``P12``, ...
         """
-        a = np.asarray(a, dtype=float)
-        b = np.asarray(b, dtype=float)
+        a = V.real_array(a, "a", what="element gains, shape (n_samples, n, n) or (n, n)")
+        b = V.real_array(b, "b", what="element poles (rad/s), shape (n_samples, n, n) or (n, n)")
         if a.ndim == 2:
             a = a[None]
         if b.ndim == 2:
@@ -356,9 +391,12 @@ class PlantMatrix:
         nominal : int
             Index (in order of first appearance) of the nominal sample.
         """
+        V.instance(table, pd.DataFrame, "table", "a pandas.DataFrame of element fits")
+        V.string(label, "label")
         need = {label, "element", "a", "b"}
         if not need <= set(table.columns):
-            raise ValueError(f"table needs the columns {sorted(need)}, has {list(table.columns)}")
+            raise ValueError(f"table needs the columns {sorted(need)} (label={label!r} names the "
+                             f"sample column), has {list(table.columns)}")
         el = table[table["element"].astype(str).str.fullmatch(r"P\d\d")]
         if el.empty:
             raise ValueError("table has no element rows named P11, P12, ...")
@@ -390,6 +428,10 @@ class PlantMatrix:
         labels, nominal, names
             As for :meth:`from_integrator_lag`.
         """
+        if isinstance(samples, (str, bytes)) or not isinstance(samples, (list, tuple)):
+            raise TypeError("samples must be a sequence of matrix samples (n x n nested "
+                            "sequences or MIMO transfer functions), got "
+                            f"{type(samples).__name__}")
         if len(samples) == 0:
             raise ValueError("samples is empty; give at least one matrix sample")
         nums, dens, n = [], [], None
@@ -400,16 +442,19 @@ class PlantMatrix:
                         for i in range(smp.noutputs)]
             else:
                 grid = []
-                for row in smp:
+                for i, row in enumerate(_nested(smp, f"samples[{s_idx}]",
+                                                "an n x n nested sequence of elements")):
                     cells = []
-                    for e in row:
+                    for j, e in enumerate(row):
                         if isinstance(e, control.TransferFunction):
                             if e.ninputs != 1 or e.noutputs != 1:
-                                raise ValueError(f"sample {s_idx}: elements must be SISO")
+                                raise ValueError(f"samples[{s_idx}]: elements must be SISO")
                             nn, dd = control.tfdata(e)
                             cells.append((np.ravel(nn[0][0]), np.ravel(dd[0][0])))
                         else:
-                            cells.append((np.array([float(e)]), np.array([1.0])))
+                            v = V.real(e, f"samples[{s_idx}][{i}][{j}]",
+                                       unit="(or a SISO control.TransferFunction)")
+                            cells.append((np.array([v]), np.array([1.0])))
                     grid.append(cells)
             shape = (len(grid), *{len(r) for r in grid})
             m = _check_square(shape, f"sample {s_idx}")
@@ -430,16 +475,21 @@ class PlantMatrix:
     def _from_samples(cls, n_s, n, num, den, labels, nominal, names, **kw) -> PlantMatrix:
         if labels is None:
             labels = [f"sample {i}" for i in range(n_s)]
+        seq = (list, tuple, np.ndarray, pd.Index, pd.Series)
+        if not isinstance(labels, seq) or (isinstance(labels, np.ndarray) and labels.ndim == 0):
+            raise TypeError(f"labels must be a sequence of one label per sample, got "
+                            f"{type(labels).__name__}")
         labels = [str(x) for x in labels]
         if len(labels) != n_s:
             raise ValueError(f"labels must give one label per sample ({n_s}), got {len(labels)}")
-        if not 0 <= int(nominal) < n_s:
-            raise ValueError(f"nominal must index a sample in 0..{n_s - 1}, got {nominal}")
+        nominal = _index(nominal, "nominal", n_s, "the index of a sample")
         if names is None:
             names = tuple(tuple(f"P{i + 1}{j + 1}" for j in range(n)) for i in range(n))
         else:
-            names = tuple(tuple(str(x) for x in r) for r in names)
-            _check_square((len(names), *{len(r) for r in names}), "names")
+            names = tuple(tuple(str(x) for x in r)
+                          for r in _nested(names, "names", "an n x n nested sequence of str"))
+            if _check_square((len(names), *{len(r) for r in names}), "names") != n:
+                raise ValueError(f"names must be {n} x {n}, one name per element")
         params = pd.DataFrame({"label": labels})
         if kw.get("a") is not None:
             for i in range(n):
@@ -463,7 +513,16 @@ class PlantMatrix:
     def subset(self, index) -> PlantMatrix:
         """The plant restricted to the samples ``index`` (nominal becomes sample 0 of them
         if it is not among them)."""
-        idx = np.atleast_1d(np.arange(self.n_samples)[index])
+        if index is None or isinstance(index, (str, bytes, float, complex, Mapping)):
+            raise TypeError("index must be an integer, a slice, a sequence of sample indices "
+                            f"or a boolean mask, got {type(index).__name__}")
+        try:
+            idx = np.atleast_1d(np.arange(self.n_samples)[index])
+        except (IndexError, TypeError, ValueError) as exc:
+            raise ValueError(f"index must select samples in 0..{self.n_samples - 1}: {exc}"
+                             ) from None
+        if idx.ndim != 1 or idx.size == 0:
+            raise ValueError(f"index must select at least one sample, got shape {idx.shape}")
         pick = lambda x: None if x is None else x[idx]  # noqa: E731
         nom = int(np.flatnonzero(idx == self.nominal)[0]) if self.nominal in idx else 0
         samples = None
@@ -477,8 +536,9 @@ class PlantMatrix:
 
     def describe_sample(self, k: int) -> dict:
         """The parameters (or label) of sample ``k`` as a dict."""
+        k = _index(k, "k", self.n_samples, "the index of a sample")
         return {c: (v.item() if hasattr(v, "item") else v)
-                for c, v in self.params.iloc[int(k)].items()}
+                for c, v in self.params.iloc[k].items()}
 
     # ------------------------------------------------------------------ responses
     def freqresp(self, omega) -> np.ndarray:
@@ -503,9 +563,9 @@ class PlantMatrix:
         """
         w = check_frequencies(omega)
         if self.num is not None:
-            s = 1j * w[:, None, None, None]
             with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-                out = _horner(self.num[None], s) / _horner(self.den[None], s)
+                out = np.ascontiguousarray(np.moveaxis(
+                    polyval(self.num, 1j * w) / polyval(self.den, 1j * w), -1, 0))
         else:
             out = np.zeros((w.size, self.n_samples, self.n, self.n), complex)
             for m, (p, smp) in enumerate(zip(self._elements, self._element_samples,
@@ -552,7 +612,9 @@ class PlantMatrix:
         if self.num is None:
             raise ValueError("element() needs a rational plant (built from_integrator_lag, "
                              "from_transfer_functions or from ElementInterval elements)")
-        k = self.nominal if k is None else int(k)
+        i = _index(i, "i", self.n, "an output index")
+        j = _index(j, "j", self.n, "an input index")
+        k = self.nominal if k is None else _index(k, "k", self.n_samples, "the index of a sample")
         return control.tf(np.trim_zeros(self.num[k, i, j], "f") if np.any(self.num[k, i, j])
                           else [0.0], np.trim_zeros(self.den[k, i, j], "f"))
 
@@ -562,7 +624,7 @@ def _as_response(P, omega) -> tuple[np.ndarray, np.ndarray]:
     w = check_frequencies(omega)
     if isinstance(P, PlantMatrix):
         return w, P.freqresp(w)
-    R = np.asarray(P, dtype=complex)
+    R = V.complex_array(P, "P", what="a PlantMatrix or its response (n_omega, n_samples, n, n)")
     if R.ndim != 4 or R.shape[0] != w.size or R.shape[2] != R.shape[3]:
         raise ValueError(
             "P must be a PlantMatrix or a response of shape (n_omega, n_samples, n, n) with "
@@ -581,6 +643,7 @@ def inverse_response(P, omega, rcond: float = 1e-10) -> np.ndarray:
         at a frequency; the message names the frequency and the sample.
     """
     w, R = _as_response(P, omega)
+    rcond = V.real(rcond, "rcond", nonnegative=True)
     sv = np.linalg.svd(R, compute_uv=False)
     rc = sv[..., -1] / np.maximum(sv[..., 0], np.finfo(float).tiny)
     bad = ~(rc >= rcond)
@@ -641,9 +704,10 @@ def element_templates(P: PlantMatrix, omega, i: int, j: int | None = None,
     same matrix samples, for comparison with :func:`equivalent_templates`."""
     if not isinstance(P, PlantMatrix):
         raise TypeError("P must be a PlantMatrix")
-    j = i if j is None else j
-    if not (0 <= int(i) < P.n and 0 <= int(j) < P.n):
-        raise ValueError(f"i, j must be element indices in 0..{P.n - 1}, got {i}, {j}")
+    i = _index(i, "i", P.n, "an element index")
+    j = i if j is None else _index(j, "j", P.n, "an element index")
+    if name is not None:
+        V.string(name, "name")
     w = check_frequencies(omega, increasing=True)
     r = P.freqresp(w)[:, :, i, j]
     return TemplateSet(w, r, r[:, P.nominal], None, name=name or P.names[i][j],
@@ -687,8 +751,9 @@ def equivalent_templates(P: PlantMatrix, omega, i: int, name: str | None = None
     """
     if not isinstance(P, PlantMatrix):
         raise TypeError("P must be a PlantMatrix")
-    if not 0 <= int(i) < P.n:
-        raise ValueError(f"i must be a loop index in 0..{P.n - 1}, got {i}")
+    i = _index(i, "i", P.n, "a loop index")
+    if name is not None:
+        V.string(name, "name")
     w = check_frequencies(omega, increasing=True)
     q = equivalent_plants(P, w)[:, :, i, i]
     return TemplateSet(
@@ -706,10 +771,14 @@ def _limit_values(limit, omega, name: str) -> np.ndarray:
 
     try:
         lim = Limit.coerce(limit)
+        values = np.asarray(lim(omega), dtype=float)
     except (TypeError, ValueError) as exc:
         raise type(exc)(f"{name} must be a positive number, a specs.Limit, a transfer function "
                         f"or a callable of omega; got {limit!r} ({exc})") from exc
-    return np.asarray(lim(omega), dtype=float)
+    if values.shape != omega.shape:
+        raise ValueError(f"{name} gives {values.shape} values, expected one per frequency "
+                         f"{omega.shape}")
+    return values
 
 
 def _off_diagonal(tau, n: int, omega, name: str = "tau") -> np.ndarray:
@@ -717,12 +786,15 @@ def _off_diagonal(tau, n: int, omega, name: str = "tau") -> np.ndarray:
     out = np.full((omega.size, n, n), np.nan)
     if isinstance(tau, Mapping):
         for key, lim in tau.items():
-            i, j = key
+            if not (isinstance(key, tuple) and len(key) == 2
+                    and all(V._is_real_number(x) and float(x).is_integer() for x in key)):
+                raise ValueError(f"{name} key {key!r} must be an off-diagonal (i, j), 0-based")
+            i, j = (int(x) for x in key)
             if i == j or not (0 <= i < n and 0 <= j < n):
                 raise ValueError(f"{name} key {key!r} must be an off-diagonal (i, j), 0-based")
             out[:, i, j] = _limit_values(lim, omega, f"{name}[{key}]")
     elif isinstance(tau, (list, tuple)):
-        if len(tau) != n or any(len(r) != n for r in tau):
+        if len(tau) != n or any(not isinstance(r, (list, tuple)) or len(r) != n for r in tau):
             raise ValueError(f"{name} must be an n x n nested sequence ({n} x {n})")
         for i in range(n):
             for j in range(n):
@@ -869,9 +941,11 @@ def diagonal_coupling(P, delta, tau, omega) -> np.ndarray:
     if isinstance(delta, (list, tuple)):
         d = _diagonal_limits(list(delta), n, w, "delta")
     else:
-        d = np.asarray(delta, dtype=float)
+        d = V.real_array(delta, "delta", allow_nan=True, allow_inf=True,
+                         what="limits on |1/(1+l_i)|, shape (n_omega, n)")
         if d.shape != (w.size, n):
-            raise ValueError(f"delta must have shape ({w.size}, {n}), got {d.shape}")
+            raise ValueError(f"delta must have shape ({w.size}, {n}): one row per frequency "
+                             f"of omega, one column per loop; got {d.shape}")
     tau_v = np.nan_to_num(_off_diagonal(tau, n, w), nan=0.0)
     r = coupling_ratios(P, w)
     s = np.einsum("wnik,wki->wni", r, tau_v).max(axis=1)
@@ -901,9 +975,11 @@ def back_out_tau(P, delta, upper, omega) -> np.ndarray:
     if R.shape[-1] != 2:
         raise ValueError(f"back_out_tau needs a 2 x 2 plant, got {R.shape[-1]} x {R.shape[-1]}"
                          "; for n > 2 the τ of other pairs enter every δ_i")
-    d = np.asarray(delta, dtype=float)
+    d = V.real_array(delta, "delta", allow_nan=True, allow_inf=True,
+                     what="limits on |1/(1+l_i)|, shape (n_omega, 2)")
     if d.shape != (w.size, 2):
-        raise ValueError(f"delta must have shape ({w.size}, 2), got {d.shape}")
+        raise ValueError(f"delta must have shape ({w.size}, 2): one row per frequency of "
+                         f"omega, one column per loop; got {d.shape}")
     ud = _diagonal_limits(upper, 2, w)
     r = coupling_ratios(P, w).max(axis=1)
     out = np.full((w.size, 2, 2), np.nan)
@@ -939,8 +1015,9 @@ def fit_tau_shape(omega, tau, shape: str = "high-pass"):
     """
     import scipy.optimize
 
+    V.choice(shape, "shape", ("constant", "high-pass", "lead-lag"))
     w = check_frequencies(omega)
-    t = np.asarray(tau, dtype=float).ravel()
+    t = V.real_array(tau, "tau", allow_nan=True, what="coupling values > 0 (NaN = none)").ravel()
     if t.shape != w.shape:
         raise ValueError(f"tau must have one value per frequency ({w.size}), got {t.size}")
     m = np.isfinite(t)
@@ -1044,6 +1121,7 @@ def closed_loop(P, G, F=None, omega=None, return_complex: bool = False) -> np.nd
     """
     if omega is None:
         raise ValueError("omega is required: frequencies in rad/s")
+    V.instance(return_complex, (bool, np.bool_), "return_complex", "True or False")
     w, R = _as_response(P, omega)
     n = R.shape[-1]
     g = _diagonal_response(G, n, w, "G")
@@ -1097,21 +1175,8 @@ def coupling_table(P, G, F=None, omega=None, tau=None) -> pd.DataFrame:
 
 
 # ---------------------------------------------------------------------- robust stability
-def _polymul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Batched polynomial product along the last axis (highest power first)."""
-    p, q = np.asarray(p), np.asarray(q)
-    shape = np.broadcast_shapes(p.shape[:-1], q.shape[:-1])
-    out = np.zeros(shape + (p.shape[-1] + q.shape[-1] - 1,), dtype=np.result_type(p, q))
-    for k in range(p.shape[-1]):
-        out[..., k:k + q.shape[-1]] += p[..., k:k + 1] * q
-    return out
-
-
-def _polyadd(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    k = max(p.shape[-1], q.shape[-1])
-    pad = lambda x: np.concatenate(  # noqa: E731
-        [np.zeros(x.shape[:-1] + (k - x.shape[-1],)), x], axis=-1)
-    return pad(p) + pad(q)
+# batched polynomial arithmetic: one implementation, in qftlab._poly
+_polymul, _polyadd = polymul, polyadd
 
 
 def _controller_polynomials(objs, n: int) -> tuple[list, list]:
@@ -1121,14 +1186,16 @@ def _controller_polynomials(objs, n: int) -> tuple[list, list]:
     for i, o in enumerate(objs):
         tf = o if isinstance(o, control.TransferFunction) else (
             o.tf() if hasattr(o, "tf") else None)
-        if tf is None and np.ndim(o) == 0:
-            tf = control.tf([float(o)], [1.0])
+        if tf is None and V._is_real_number(o):
+            tf = control.tf([V.real(o, f"G[{i}]")], [1.0])
         if not isinstance(tf, control.TransferFunction) or tf.ninputs != 1 or tf.noutputs != 1:
             raise TypeError(f"G[{i}] must be a SISO control.TransferFunction, an object with "
                             "tf(), or a number (robust stability needs its polynomials)")
-        nn, dd = control.tfdata(tf)
-        nums.append(np.atleast_1d(np.ravel(nn[0][0])).astype(float))
-        dens.append(np.atleast_1d(np.ravel(dd[0][0])).astype(float))
+        nn, dd = tf_coefficients(tf)
+        nums.append(nn)
+        dens.append(dd)
+        if not (np.all(np.isfinite(nums[-1])) and np.all(np.isfinite(dens[-1]))):
+            raise ValueError(f"G[{i}] has non-finite coefficients")
     return nums, dens
 
 
@@ -1153,6 +1220,7 @@ def characteristic_polynomials(P: PlantMatrix, G, rtol: float = 1e-12) -> np.nda
     if P.form != "integrator-lag":
         raise ValueError("characteristic polynomials need a plant of a/(s(s+b)) elements "
                          f"(form 'integrator-lag'); this plant's form is {P.form!r}")
+    rtol = V.real(rtol, "rtol", nonnegative=True)
     n, N = P.n, P.n_samples
     gn, gd = _controller_polynomials(G, n)
     a, b = P.a, P.b
@@ -1196,18 +1264,13 @@ def _batched_roots(phi: np.ndarray) -> np.ndarray:
     """Roots of each row's polynomial (highest power first), ``(N, degree)``, NaN-padded
     where a row's degree is lower."""
     N = phi.shape[0]
+    phi = strip_leading(phi, 1e-14)
     lead = np.abs(phi).max(axis=1, keepdims=True)
-    keep = np.flatnonzero((np.abs(phi) > 1e-14 * lead).any(axis=0))
-    phi = phi[:, keep[0]:] if keep.size else phi
     d = phi.shape[1] - 1
     out = np.full((N, d), np.nan + 0j)
     ok = np.abs(phi[:, 0]) > 1e-12 * lead[:, 0]
     if d > 0 and ok.any():
-        c = phi[ok] / phi[ok, :1]
-        comp = np.zeros((c.shape[0], d, d))
-        comp[:, 0, :] = -c[:, 1:]
-        comp[:, np.arange(1, d), np.arange(d - 1)] = 1.0
-        out[ok] = np.linalg.eigvals(comp)
+        out[ok] = companion_roots(phi[ok])
     for k in np.flatnonzero(~ok):
         r = np.roots(phi[k])
         out[k, :r.size] = r

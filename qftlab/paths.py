@@ -141,8 +141,8 @@ def _time(duration, dt):
     dt = V.real(dt, "dt", positive=True, unit="(s)")
     if not duration > 0 or not dt > 0:
         raise ValueError(f"duration and dt must be positive, got {duration!r} and {dt!r}")
-    if not duration / dt <= 1e8:
-        raise ValueError(f"duration/dt gives more than 1e8 samples; use a larger dt, got {dt!r}")
+    if not duration / dt <= 1e6:
+        raise ValueError(f"duration/dt gives more than 1e6 samples; use a larger dt, got {dt!r}")
     n = int(round(duration / dt))
     if n < 10:
         raise ValueError(f"duration/dt gives {n} intervals; use a smaller dt")
@@ -207,7 +207,8 @@ def joint_motion(name, duration, q_start, q_move, oscillations, dt=DT):
     for j, osc in enumerate(oscillations):
         arr = V.real_array(osc, f"oscillations[{j}]", nonempty=False,
                            what="a sequence of (A, n, phi) triples")
-        if arr.size and (arr.ndim != 2 or arr.shape[1] != 3):
+        empty = arr.ndim >= 1 and arr.shape[0] == 0  # no oscillation on this joint
+        if not empty and (arr.ndim != 2 or arr.shape[1] != 3):
             raise ValueError(
                 f"oscillations[{j}] must be (A, n, phi) triples, got shape {arr.shape}"
             )

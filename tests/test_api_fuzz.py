@@ -14,8 +14,7 @@ The mistakes caught: an unchecked argument that surfaces as ``AttributeError``,
 kernel; a check that raises the wrong class; a message that does not say which argument is
 wrong. ``test_every_public_name_is_in_the_table`` keeps the table complete: a new public name
 in a covered module fails it until an entry (or an exemption with its reason) is added. To
-cover a new module (e.g. ``mimo``, ``design``, ``analysis``), append its entries to
-``ENTRIES`` and the module to ``MODULES``. Writers (``io.write_*``, ``plotting.save``) run
+cover a new module, append its entries to ``ENTRIES`` and the module to ``MODULES``. Writers (``io.write_*``, ``plotting.save``) run
 with the data and figure folders pointed at a scratch folder. ``pytest -s`` prints the number
 of entry points and arguments covered.
 """
@@ -33,12 +32,28 @@ from dataclasses import dataclass, field
 import control
 import matplotlib.pyplot as plt
 import numpy as np
+import pandas as pd
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from qftlab import bounds, controllers, identify, io, paper, paths, plotting, robot, simulate, specs
+from qftlab import (
+    analysis,
+    bounds,
+    controllers,
+    design,
+    identify,
+    interactive,
+    io,
+    mimo,
+    paper,
+    paths,
+    plotting,
+    robot,
+    simulate,
+    specs,
+)
 from qftlab import templates as tmod
 from qftlab.plant import ParameterSamples, ParametricPlant, check_frequencies
 
@@ -421,9 +436,412 @@ ENTRIES: list[Entry] = [
           lambda: {"d": controllers.PID(1.0, 0.5, 0.1).to_dict()}),
 ]
 
+# ---------------------------------------------------------------------- mimo, design objects
+G2 = (controllers.PID(2.0, 0.5, 0.5), controllers.PID(3.0, 0.5, 0.5))
+TU = control.tf([1.2], [0.2, 1.0])
+TL = control.tf([0.8], [0.05, 0.5, 1.0])
+
+
+@functools.cache
+def pm():
+    a = np.array([[[1.0, 0.2], [0.1, 2.0]], [[1.2, 0.3], [0.2, 2.5]], [[0.9, 0.1], [0.15, 1.8]]])
+    return mimo.PlantMatrix.from_integrator_lag(a, a + 1.0)
+
+
+def _fit_table():
+    return pd.DataFrame({"trajectory": ["m1"] * 4, "element": ["P11", "P12", "P21", "P22"],
+                         "a": [1.0, 0.2, 0.1, 2.0], "b": [2.0, 1.0, 1.0, 3.0]})
+
+
+@functools.cache
+def fam():
+    return design.Family.from_builder(lambda k, a: ([k], [1.0, a, 0.0]), tpl())
+
+
+@functools.cache
+def ball():
+    return bounds.compute_all(tpl(), [specs.RobustStability(1.2)])
+
+
+def _pid():
+    return controllers.PID(10.0, 1.0, 2.0)
+
+
+def _doc():
+    rec = design.joint_record(_pid(), controllers.Prefilter(2.0, 20.0),
+                              pd.DataFrame({"omega": W, "margin_db": [1.0, 2.0, 3.0]}))
+    return design.design_document({1: rec})
+
+
+DESIGN = (design.InfeasibleDesignError,)
+MIMO = (mimo.SingularPlantError,)
+
+ENTRIES += [
+    # -- controllers (methods)
+    Entry("controllers.PID.pi", controllers.PID.pi, lambda: {"kp": 1.0, "ki": 0.5}),
+    Entry("controllers.PID.pd", controllers.PID.pd, lambda: {"kp": 1.0, "kd": 0.5}),
+    Entry("controllers.PID.freqresp", lambda **kw: _pid().freqresp(**kw), lambda: {"omega": W},
+          aliases=OMEGA),
+    Entry("controllers.PID.as_lag_lead", lambda **kw: _pid().as_lag_lead(**kw),
+          lambda: {"a": 100.0}),
+    Entry("controllers.LagLead.freqresp",
+          lambda **kw: controllers.LagLead(1.0, 0.1, 0.01, 100.0).freqresp(**kw),
+          lambda: {"omega": W}, aliases=OMEGA),
+    Entry("controllers.Prefilter.freqresp",
+          lambda **kw: controllers.Prefilter(2.0, 20.0).freqresp(**kw), lambda: {"omega": W},
+          aliases=OMEGA),
+    # -- mimo
+    Entry("mimo.integrator_lag_coefficients", mimo.integrator_lag_coefficients,
+          lambda: {"a": [[1.0, 0.1], [0.1, 1.0]], "b": [[1.0, 1.0], [1.0, 1.0]]}),
+    Entry("mimo.PlantMatrix.from_elements", mimo.PlantMatrix.from_elements,
+          lambda: {"elements": [[_elem(), 0], [None, _elem()]], "n_random": 2, "seed": 0,
+                   "corners": True, "nominal": "nominal", "edge_points": 0}),
+    Entry("mimo.PlantMatrix.from_integrator_lag", mimo.PlantMatrix.from_integrator_lag,
+          lambda: {"a": pm().a, "b": pm().b, "labels": ["x", "y", "z"], "nominal": 1,
+                   "names": [["A", "B"], ["C", "D"]]}),
+    Entry("mimo.PlantMatrix.from_fit_table", mimo.PlantMatrix.from_fit_table,
+          lambda: {"table": _fit_table(), "label": "trajectory", "nominal": 0}),
+    Entry("mimo.PlantMatrix.from_transfer_functions", mimo.PlantMatrix.from_transfer_functions,
+          lambda: {"samples": [[[_tf(), 0.0], [0.0, _tf()]]], "labels": None, "nominal": 0,
+                   "names": None}),
+    Entry("mimo.PlantMatrix.subset", lambda **kw: pm().subset(**kw), lambda: {"index": [0, 2]}),
+    Entry("mimo.PlantMatrix.describe_sample", lambda **kw: pm().describe_sample(**kw),
+          lambda: {"k": 1}),
+    Entry("mimo.PlantMatrix.freqresp", lambda **kw: pm().freqresp(**kw), lambda: {"omega": W},
+          aliases=OMEGA),
+    Entry("mimo.PlantMatrix.nominal_response", lambda **kw: pm().nominal_response(**kw),
+          lambda: {"omega": W}, aliases=OMEGA),
+    Entry("mimo.PlantMatrix.element", lambda **kw: pm().element(**kw),
+          lambda: {"i": 0, "j": 1, "k": 2}),
+    *[Entry(f"mimo.{f}", getattr(mimo, f), lambda: {"P": pm(), "omega": W}, aliases=OMEGA,
+            allowed=MIMO)
+      for f in ("equivalent_plants", "equivalent_shift", "shift_summary", "coupling_ratios")],
+    Entry("mimo.inverse_response", mimo.inverse_response,
+          lambda: {"P": pm(), "omega": W, "rcond": 1e-10}, aliases=OMEGA, allowed=MIMO),
+    Entry("mimo.element_templates", mimo.element_templates,
+          lambda: {"P": pm(), "omega": W, "i": 0, "j": 1, "name": "x"}, aliases=OMEGA),
+    Entry("mimo.equivalent_templates", mimo.equivalent_templates,
+          lambda: {"P": pm(), "omega": W, "i": 1, "name": "x"}, aliases=OMEGA, allowed=MIMO),
+    Entry("mimo.coupling_deltas", mimo.coupling_deltas,
+          lambda: {"P": pm(), "tau": 0.1, "upper": [1.0, TU], "omega": W}, aliases=OMEGA,
+          allowed=MIMO),
+    Entry("mimo.coupling_bounds", mimo.coupling_bounds,
+          lambda: {"P": pm(), "tau": {(0, 1): 0.1, (1, 0): 0.2}, "upper": 1.0, "omega": W},
+          aliases=OMEGA, allowed=MIMO),
+    Entry("mimo.diagonal_coupling", mimo.diagonal_coupling,
+          lambda: {"P": pm(), "delta": np.full((3, 2), 0.5), "tau": 0.1, "omega": W},
+          aliases=OMEGA, allowed=MIMO),
+    Entry("mimo.back_out_tau", mimo.back_out_tau,
+          lambda: {"P": pm(), "delta": np.full((3, 2), 0.5), "upper": 1.0, "omega": W},
+          aliases=OMEGA, allowed=MIMO),
+    Entry("mimo.fit_tau_shape", mimo.fit_tau_shape,
+          lambda: {"omega": W, "tau": [0.1, 0.3, 0.5], "shape": "constant"}, aliases=OMEGA),
+    Entry("mimo.closed_loop", mimo.closed_loop,
+          lambda: {"P": pm(), "G": G2, "F": None, "omega": W, "return_complex": False},
+          aliases=OMEGA, allowed=MIMO),
+    Entry("mimo.coupling_table", mimo.coupling_table,
+          lambda: {"P": pm(), "G": G2, "F": [1.0, TU], "omega": W, "tau": 0.1},
+          aliases=OMEGA, allowed=MIMO),
+    Entry("mimo.loop_sensitivity", mimo.loop_sensitivity,
+          lambda: {"P": pm(), "G": G2, "omega": W}, aliases=OMEGA, allowed=MIMO),
+    Entry("mimo.characteristic_polynomials", mimo.characteristic_polynomials,
+          lambda: {"P": pm(), "G": G2, "rtol": 1e-12}),
+    Entry("mimo.robustly_stable", mimo.robustly_stable, lambda: {"P": pm(), "G": G2}),
+    # -- design
+    Entry("design.hurwitz_stable", design.hurwitz_stable, lambda: {"coeffs": [[1.0, 2.0, 1.0]]}),
+    Entry("design.Family", design.Family,
+          lambda: {"num": [[1.0], [2.0]], "den": [[1.0, 1.0, 0.0], [1.0, 2.0, 0.0]],
+                   "nominal_num": [1.5], "nominal_den": [1.0, 1.5, 0.0], "boundary": [0, 1]}),
+    Entry("design.Family.from_builder", design.Family.from_builder,
+          lambda: {"builder": lambda k, a: ([k], [1.0, a, 0.0]), "templates": tpl()}),
+    Entry("design.Family.freqresp", lambda **kw: fam().freqresp(**kw),
+          lambda: {"omega": W, "members": [0, 3]}, aliases=OMEGA),
+    Entry("design.Family.nominal_freqresp", lambda **kw: fam().nominal_freqresp(**kw),
+          lambda: {"omega": W}, aliases=OMEGA),
+    Entry("design.Family.characteristic", lambda **kw: fam().characteristic(**kw),
+          lambda: {"cnum": [1.0, 2.0], "cden": [1.0, 0.0], "nominal": False}),
+    Entry("design.Family.max_pole_real", lambda **kw: fam().max_pole_real(**kw),
+          lambda: {"controller": _pid()}),
+    Entry("design.gain_margins", design.gain_margins,
+          lambda: {"bounds": ball(), "L0": control.tf([5.0], [1.0, 1.0, 0.0])}),
+    Entry("design.loop_margins", design.loop_margins,
+          lambda: {"b": stab(), "L0": _pid().freqresp(W) * tpl().nominal}),
+    Entry("design.robust_stability_peak", design.robust_stability_peak,
+          lambda: {"family": fam(), "controller": _pid(), "omega": W, "members": [0, 1]},
+          aliases=OMEGA),
+    Entry("design.optimal_pid", design.optimal_pid,
+          lambda: {"templates": tpl(), "bounds": ball(), "family": fam(), "structure": "pd",
+                   "stability_margin": 1.3, "dense_omega": W, "zero_range": (0.5, 10.0),
+                   "gain_range_db": (-60.0, 60.0), "seed": 0, "maxiter": 1, "popsize": 2,
+                   "polish": False},
+          aliases={"dense_omega": ("frequenc",)}, allowed=DESIGN),
+    Entry("design.design_prefilter", design.design_prefilter,
+          lambda: {"family": fam(), "controller": _pid(), "tu": TU, "tl": TL,
+                   "omega": [0.1, 0.3, 1.0], "p_range": (0.1, 100.0)},
+          aliases=OMEGA, allowed=DESIGN),
+    Entry("design.prefilter_margin", design.prefilter_margin,
+          lambda: {"family": fam(), "controller": _pid(),
+                   "prefilter": controllers.Prefilter(2.0, 20.0), "tu": TU, "tl": TL,
+                   "omega": [0.1, 0.3, 1.0]}, aliases=OMEGA),
+    Entry("design.step_envelopes", design.step_envelopes,
+          lambda: {"family": fam(), "controller": _pid(),
+                   "prefilter": controllers.Prefilter(2.0, 20.0), "tu": TU, "tl": TL,
+                   "t": np.linspace(0.0, 1.0, 11), "members": [0, 4]}),
+    Entry("design.step_summary", design.step_summary,
+          lambda: {"env": pd.DataFrame({"t": [0.0, 1.0, 2.0], "y_min": [0.0, 0.9, 1.0],
+                                        "y_max": [0.0, 1.1, 1.0], "excess": [0.0, 0.1, 0.0]}),
+                   "settling_time": 1.5, "band": 0.02}),
+    Entry("design.assess", design.assess,
+          lambda: {"controller": _pid(), "templates": tpl(), "bounds": ball(), "family": fam(),
+                   "dense_omega": W}, aliases={"dense_omega": ("frequenc",)}),
+    Entry("design.joint_record", design.joint_record,
+          lambda: {"controller": _pid(), "prefilter": controllers.Prefilter(2.0, 20.0),
+                   "margins": pd.DataFrame({"omega": W, "margin_db": [1.0, np.inf, 3.0]})}),
+    Entry("design.design_document", design.design_document,
+          lambda: {"joints": {1: {"kp": 1.0}}, "family": "paper"}),
+    Entry("design.read_design", design.read_design, lambda: {"doc": _doc()}),
+]
+
+# ---------------------------------------------------------------------- interactive, analysis
+def _factory(mu, scale):
+    return [specs.RobustStability(mu)]
+
+
+@functools.cache
+def problem():
+    return interactive.ShaperProblem("toy", tpl(), _factory, fam(), tracking=(TU, TL),
+                                     dense_omega=W, curve_omega=W)
+
+
+ENTRIES += [
+    Entry("interactive.ShaperProblem", interactive.ShaperProblem,
+          lambda: {"name": "toy", "templates": tpl(), "spec_factory": _factory,
+                   "family": fam(), "tracking": (TU, TL), "prefilter_omega": [0.5, 1.0],
+                   "paper": _pid(), "optimum": None, "stability_margin": 1.3,
+                   "disturbance_scale": 1.0, "dense_omega": W, "curve_omega": W},
+          aliases={"spec_factory": ("spec",)}, allowed=DOMAIN),
+    Entry("interactive.ShaperProblem.recompute_bounds",
+          lambda **kw: problem().recompute_bounds(**kw),
+          lambda: {"stability_margin": 1.2, "disturbance_scale": 1.0}, allowed=DOMAIN),
+    Entry("interactive.shaper_state", interactive.shaper_state,
+          lambda: {"problem": problem(), "K": 10.0, "T1": 0.1, "T2": 1.0, "a": 100.0,
+                   "pid_limit": True}),
+    Entry("analysis.step_metrics", analysis.step_metrics,
+          lambda: {"tf": control.tf([1.0], [1.0, 1.0]), "t_end": 5.0, "n": 200, "band": 0.02}),
+    Entry("analysis.crossover_frequencies", analysis.crossover_frequencies,
+          lambda: {"omega": [0.1, 1.0, 10.0], "L": [10.0 + 0j, 1.0 + 0j, 0.1 + 0j]},
+          aliases=OMEGA),
+    Entry("analysis.characteristic_roots", analysis.characteristic_roots,
+          lambda: {"char": [[1.0, 2.0, 1.0]]}),
+    Entry("analysis.closed_loop_poles", analysis.closed_loop_poles,
+          lambda: {"plant_num": fam().num, "plant_den": fam().den, "controller": _pid().tf()}),
+    Entry("analysis.polynomial_family", analysis.polynomial_family,
+          lambda: {"builder": lambda k, a: ([k], [1.0, a, 0.0]), "samples": plant().grid(3)}),
+    Entry("analysis.stability_summary", analysis.stability_summary,
+          lambda: {"poles": [[-1.0 + 1j, -1.0 - 1j], [-2.0, -0.5]], "samples": None}),
+    Entry("analysis.family_loops", analysis.family_loops,
+          lambda: {"plant": plant(), "samples": plant().grid(3), "controller": _pid().tf(),
+                   "omega": W}, aliases=OMEGA),
+    Entry("analysis.worst_case", analysis.worst_case,
+          lambda: {"spec": specs.RobustStability(1.2), "plant": plant(),
+                   "samples": plant().grid(3), "controller": _pid().tf(), "omega": W},
+          aliases=OMEGA),
+    Entry("analysis.peak", analysis.peak,
+          lambda: {"table": pd.DataFrame({"ratio": [0.5, 1.2]}), "column": "ratio"}),
+    Entry("analysis.shift_to_margin", analysis.shift_to_margin,
+          lambda: {"bounds": stab(), "L0": control.tf([5.0], [1.0, 1.0, 0.0]),
+                   "target_db": 3.0}),
+]
+
+# ---------------------------------------------------------------------- identify (the fits)
+@functools.cache
+def mimo_model():
+    return identify.MimoIntegratorLag(a=[[1.0, 0.2], [0.1, 2.0]], b=[[1.0, 2.0], [1.5, 3.0]])
+
+
+@functools.cache
+def mimo_record():
+    t = np.linspace(0.0, 4.0, 401)
+    u = np.column_stack([np.sin(3.0 * t), np.sin(1.3 * t) * t])
+    return t, u, mimo_model().simulate(t, u)
+
+
+def _hull():
+    return pd.DataFrame({"element": ["P11", "P11", "P22"], "a": [1.0, 1.2, 2.0],
+                         "b": [1.0, 2.0, 3.0]})
+
+
+WF = [1.0, 2.0, 3.0, 5.0]
+ENTRIES += [
+    Entry("identify.fit_integrator_lag", identify.fit_integrator_lag,
+          lambda: {"t": record()[0], "u": record()[1], "y": record()[2], "freqs": WF,
+                   "start": "free"},
+          aliases={"t": ("length",), "u": ("length",), "y": ("length",)}),
+    Entry("identify.fit_mimo_integrator_lag", identify.fit_mimo_integrator_lag,
+          lambda: {"t": mimo_record()[0], "u": mimo_record()[1], "y": mimo_record()[2],
+                   "freqs": WF, "max_condition": 30.0, "start": "free"},
+          aliases={"t": ("length",), "u": ("length",), "y": ("length",)}),
+    Entry("identify.input_condition_number", identify.input_condition_number,
+          lambda: {"t": mimo_record()[0], "u": mimo_record()[1], "freqs": WF}),
+    Entry("identify.MimoIntegratorLag", identify.MimoIntegratorLag,
+          lambda: {"a": [[1.0, 0.2], [0.1, 2.0]], "b": [[1.0, 2.0], [1.5, 3.0]]}),
+    Entry("identify.MimoIntegratorLag.element", lambda **kw: mimo_model().element(**kw),
+          lambda: {"i": 0, "j": 1}),
+    Entry("identify.MimoIntegratorLag.frequency_response",
+          lambda **kw: mimo_model().frequency_response(**kw), lambda: {"w": WF}),
+    Entry("identify.MimoIntegratorLag.simulate", lambda **kw: mimo_model().simulate(**kw),
+          lambda: {"t": mimo_record()[0], "u": mimo_record()[1], "y0": (0.1, 0.2)}),
+    Entry("identify.fit_frequency_response", identify.fit_frequency_response,
+          lambda: {"w": WF, "G": identify.integrator_lag_response(WF, 1.0, 2.0)}),
+    Entry("identify.equivalent_diagonal_response", identify.equivalent_diagonal_response,
+          lambda: {"model": mimo_model(), "w": WF}),
+    Entry("identify.equivalent_diagonal_fit", identify.equivalent_diagonal_fit,
+          lambda: {"model": mimo_model(), "w": WF}),
+    Entry("identify.interval_hull", identify.interval_hull, lambda: {"fits": _hull()}),
+    Entry("identify.compare_intervals", identify.compare_intervals,
+          lambda: {"hull": identify.interval_hull(_hull()), "published": {"P11": _elem()}}),
+    Entry("identify.identify_trajectories", identify.identify_trajectories,
+          lambda: {"arm": arm(), "trajectories": [trajectory()], "gravity": "compensate",
+                   "start": "rest", "max_condition": 1e4}),
+    Entry("identify.validation_table", identify.validation_table,
+          lambda: {"arm": arm(), "models": {"m": mimo_model()}, "trajectory": trajectory(),
+                   "gravity": "compensate"}),
+]
+
+
+# the PD closed loop of the identified models (qftlab.analysis)
+def _cl_model():
+    return {"m": mimo_model()}
+
+
+def _pd():
+    return analysis.pd_gains([0.5, 0.2])
+
+
+@functools.cache
+def _clv():
+    return analysis.closed_loop_validation(mimo_model(), _cl_model(), _cl_traj(), *_pd())
+
+
+ENTRIES += [
+    Entry("analysis.pd_gains", analysis.pd_gains,
+          lambda: {"inertia": [0.5, 0.2], "omega_n": 10.0, "zeta": 0.7}),
+    Entry("identify.box_centre_model", identify.box_centre_model,
+          lambda: {"elements": paper.load().elements}),
+    Entry("analysis.closed_loop_validation", analysis.closed_loop_validation,
+          lambda: {"plant": mimo_model(), "models": _cl_model(), "trajectory": _cl_traj(),
+                   "kp": _pd()[0], "kd": _pd()[1], "method": "RK45", "rtol": 1e-5,
+                   "atol": 1e-7, "q0": None, "qd0": None, "merge_rtol": 1e-4},
+          aliases={"trajectory": ("trajectory",)}, allowed=DOMAIN),
+    Entry("analysis.ClosedLoopValidation.coverage", lambda **kw: _clv().coverage(**kw),
+          lambda: {"names": ["m"]}),
+]
+
+# ---------------------------------------------------------------------- the nonlinear closed loop
+def _cl_traj():
+    return paths.cartesian_to_joint(arm(), paths.ellipse_path(duration=0.05, dt=0.005))
+
+
+def _cl_pids():
+    return {1: controllers.PID(1.8e4, 1.4e5, 290.0), 2: controllers.PID(1.5e4, 2.5e3, 210.0)}
+
+
+def _cl_filters():
+    return {1: controllers.Prefilter(60.0, 240.0), 2: controllers.Prefilter(50.0, 120.0)}
+
+
+ENTRIES += [
+    Entry("simulate.closed_loop", simulate.closed_loop,
+          lambda: {"arm": arm(), "trajectory": _cl_traj(), "controllers": _cl_pids(),
+                   "prefilters": _cl_filters(), "gain_scale": 1.0, "integral0": "zero",
+                   "t_eval": [0.0, 0.02, 0.04], "method": "LSODA", "rtol": 1e-6, "atol": 1e-9,
+                   "max_speed": 100.0},
+          aliases={"t_eval": ("times",)}, allowed=DOMAIN),
+    Entry("simulate.ClosedLoop", simulate.ClosedLoop,
+          lambda: {"arm": arm(), "gains": [[1.0, 0.0, 0.1], [1.0, 0.0, 0.1]],
+                   "poles": [[10.0, 20.0], [10.0, 20.0]], "reference": lambda t: (0.1, 0.2)}),
+    Entry("simulate.run_metrics", simulate.run_metrics,
+          lambda: {"frame": simulate.closed_loop(arm(), _cl_traj(), _cl_pids(), _cl_filters())}),
+    Entry("simulate.run_scaled", simulate.run_scaled,
+          lambda: {"controllers": _cl_pids(), "prefilters": _cl_filters(),
+                   "trajectory": _cl_traj(), "arm_params": {"m1": 2.0, "m2": 3.0},
+                   "kw": {"rtol": 1e-6}},
+          aliases={"kw": ("rtol", "atol", "method", "t_eval", "integral0", "gain_scale",
+                          "max_speed", "keyword")},
+          allowed=DOMAIN),
+]
+EXEMPT_CLOSED_LOOP = {"simulate.RUN_METRICS": "a constant (the metric names)"}
+
+
+# ---------------------------------------------------------------------- analysis: design checks
+def _cl_path():
+    return paths.ellipse_path(duration=0.05, dt=0.005)
+
+
+def _design2():
+    return {j: (_cl_pids()[j], _cl_filters()[j]) for j in (1, 2)}
+
+
+def _check_args():
+    return {"controllers": {1: _pid()}, "families": {1: fam()},
+            "spec_sets": {1: [specs.RobustStability(1.2)]}, "omega": W, "dense_omega": W,
+            "prefilters": {1: controllers.Prefilter(2.0, 20.0)}, "tracking_models": (TU, TL),
+            "band_omega": [0.5, 1.0], "plant_matrix": None, "tau": None,
+            "coupling_omega": None}
+
+
+@functools.cache
+def _check_table():
+    return analysis.check_design(**_check_args())
+
+
+@functools.cache
+def _step_table():
+    return design.step_envelopes(fam(), _pid(), controllers.Prefilter(2.0, 20.0), TU, TL,
+                                 np.linspace(0.0, 1.0, 11))
+
+
+ENTRIES += [
+    Entry("analysis.tracking_band", analysis.tracking_band,
+          lambda: {"family": fam(), "controller": _pid(),
+                   "prefilter": controllers.Prefilter(2.0, 20.0), "tu": TU, "tl": TL,
+                   "omega": W}, aliases=OMEGA),
+    Entry("analysis.check_design", analysis.check_design, _check_args,
+          aliases={"dense_omega": ("frequenc",), "band_omega": ("frequenc",)}),
+    Entry("analysis.check_summary", analysis.check_summary,
+          lambda: {"table": _check_table()}),
+    Entry("analysis.envelopes", analysis.envelopes,
+          lambda: {"family": fam(), "controller": _pid(),
+                   "prefilter": controllers.Prefilter(2.0, 20.0), "tu": TU, "tl": TL,
+                   "omega": W, "t": np.linspace(0.0, 1.0, 11), "step_members": [0, 3]},
+          aliases=OMEGA),
+    Entry("analysis.step_rows", analysis.step_rows,
+          lambda: {"joint": 1, "step": _step_table(), "settling_time": 0.5,
+                   "overshoot": 0.1, "band": 0.02}),
+    Entry("analysis.nonlinear_run", analysis.nonlinear_run,
+          lambda: {"design": _design2(), "arm": arm(), "path": _cl_path(), "gain_scale": 1.0,
+                   "plant": None}, allowed=DOMAIN),
+    Entry("analysis.nonlinear_runs", analysis.nonlinear_runs,
+          lambda: {"designs": {"d": _design2()}, "arm": arm(), "paths_": [_cl_path()],
+                   "param_scales": (1.0,), "gain_scales": (1.0,), "cases": None,
+                   "keep_frames": False},
+          aliases={"paths_": ("path",)}, allowed=DOMAIN),
+    Entry("analysis.monte_carlo", analysis.monte_carlo,
+          lambda: {"design": _design2(), "n": 1, "spread": 0.1, "seed": 0, "n_jobs": 1,
+                   "arm": arm(), "paths_": [_cl_path()], "params": ("m1",), "backend": None},
+          # n_jobs not fuzzed: -1 (a valid value) starts a process per core
+          aliases={"paths_": ("path",)}, allowed=DOMAIN, skip=("n_jobs",)),
+    Entry("analysis.minimal_loop_matrices", analysis.minimal_loop_matrices,
+          lambda: {"model": mimo_model(), "rtol": 1e-4}),
+    Entry("analysis.pd_loop_poles", analysis.pd_loop_poles,
+          lambda: {"model": mimo_model(), "kp": _pd()[0], "kd": _pd()[1], "rtol": 1e-4}),
+]
+
+
 #: Modules whose whole ``__all__`` must be in the table (or exempt below, with the reason).
 MODULES = ["plant", "templates", "specs", "bounds", "robot", "simulate", "paths", "io",
-           "paper", "plotting.nichols", "plotting.timeplots", "plotting.style", "controllers"]
+           "paper", "plotting.nichols", "plotting.timeplots", "plotting.style", "controllers",
+           "mimo", "design", "interactive", "identify", "analysis"]
 EXEMPT = {
     "specs.Spec": "abstract base; its methods are fuzzed through the concrete specs",
     "specs.OutputDisturbance": "an alias of Sensitivity",
@@ -443,6 +861,17 @@ EXEMPT = {
     "plotting.style.HOUSE_STYLE": "a constant",
     "plotting.style.DPI": "a constant",
     "plotting.style.use_style": "takes no arguments",
+    "mimo.SingularPlantError": "an exception class",
+    "mimo.StabilityResult": "a plain record returned by robustly_stable",
+    "design.InfeasibleDesignError": "an exception class",
+    "design.PIDDesign": "a plain record returned by optimal_pid",
+    "design.PrefilterDesign": "a plain record returned by design_prefilter",
+    "interactive.LoopShaper": "builds ipywidgets and a figure per call (checks in its "
+                              "constructor; tests/test_interactive.py drives it)",
+    "interactive.loop_shaper": "builds a LoopShaper (see above)",
+    "identify.MIN_SAMPLES": "a constant",
+    "analysis.POLE_MERGE_RTOL": "a constant",
+    "analysis.run_metrics": "re-exported from qftlab.simulate (covered there)",
 }
 
 ALLOWED = (TypeError, ValueError)
@@ -524,6 +953,9 @@ def test_wrong_values_are_named(entry, arg):
         _run(entry, arg, value)
 
 
+#: hypothesis arrays per argument (the fixed pool already holds the common wrong values;
+#: 8 keeps the whole fuzz near 20 s of CPU with ~1100 cases)
+N_ARRAYS = 8
 ARRAYS = hnp.arrays(
     dtype=st.sampled_from([np.float64, np.complex128, np.int64, np.bool_]),
     shape=hnp.array_shapes(min_dims=0, max_dims=3, min_side=0, max_side=3),
@@ -532,7 +964,7 @@ ARRAYS = hnp.arrays(
 
 
 @pytest.mark.parametrize(("entry", "arg"), CASES, ids=IDS)
-@settings(max_examples=12, derandomize=True, deadline=None, database=None,
+@settings(max_examples=N_ARRAYS, derandomize=True, deadline=None, database=None,
           suppress_health_check=list(HealthCheck))
 @given(value=ARRAYS)
 def test_random_arrays_are_named(entry, arg, value):
@@ -555,4 +987,7 @@ def test_every_public_name_is_in_the_table():
     assert not missing, f"public names without a fuzz entry: {missing}"
     n_args = len(CASES)
     print(f"\nAPI fuzz: {len(ENTRIES)} entry points, {n_args} arguments, "
-          f"{len(_pool())} pool values + 12 hypothesis arrays each")
+          f"{len(_pool())} pool values + {N_ARRAYS} hypothesis arrays each")
+
+
+EXEMPT.update(EXEMPT_CLOSED_LOOP)

@@ -5,6 +5,7 @@ when ``ax`` is None), and returns the figure objects. Nothing here calls ``plt.s
 """
 
 from .analysis import *  # noqa: F401,F403
+from .analysis_plots import *  # noqa: F401,F403
 from .identification import *  # noqa: F401,F403
 from .nichols import *  # noqa: F401,F403
 from .style import *  # noqa: F401,F403
