@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 import tempfile
 import time
@@ -23,7 +24,7 @@ from nbclient.exceptions import CellExecutionError, CellTimeoutError, DeadKernel
 
 from .io import REPO_ROOT
 
-__all__ = ["find_notebooks", "execute_notebook", "main"]
+__all__ = ["find_notebooks", "execute_notebook", "stable_widget_ids", "main"]
 
 
 def _prefix(name: str) -> str:
@@ -99,6 +100,7 @@ def execute_notebook(path: Path, timeout: float = 600.0, kernel_name: str = "pyt
     elapsed = time.perf_counter() - start
     for cell in nb.cells:  # drop stamps left by Jupyter or older runs
         cell.metadata.pop("execution", None)
+    nb = stable_widget_ids(nb)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".ipynb", dir=path.parent)
     os.close(fd)
     try:
@@ -107,6 +109,27 @@ def execute_notebook(path: Path, timeout: float = 600.0, kernel_name: str = "pyt
     finally:
         Path(tmp).unlink(missing_ok=True)
     return elapsed
+
+
+_WIDGET_STATE = "application/vnd.jupyter.widget-state+json"
+
+
+def stable_widget_ids(nb):
+    """``nb`` with its ipywidgets model ids renumbered in order of creation.
+
+    The kernel names every widget model by a random UUID, so a notebook with live widgets
+    would differ on every run even when nothing else does. The saved widget state and the
+    outputs that show those widgets are rewritten with ids ``000...1, 000...2, ...`` in the
+    order the models appear in the saved state (their creation order), which keeps the
+    references between models and outputs intact and makes re-runs byte-identical.
+    """
+    state = nb.metadata.get("widgets", {}).get(_WIDGET_STATE, {}).get("state")
+    if not state:
+        return nb
+    mapping = {old: f"{i:032x}" for i, old in enumerate(state, 1)}
+    pattern = re.compile("|".join(re.escape(k) for k in mapping))
+    text = pattern.sub(lambda m: mapping[m.group(0)], nbformat.writes(nb))
+    return nbformat.reads(text, as_version=4)
 
 
 def main(argv=None) -> int:

@@ -33,7 +33,8 @@ def _closed_loop_violation(kind, L, rel, P, P0, W):
 def oracle_forbidden(templates, spec, phases, mags, chunk=64) -> np.ndarray:
     """Forbidden mask ``(n_omega, n_phase, n_mag)`` on a Nichols grid, by brute force.
 
-    Uses every sample of the templates.
+    Uses every sample of the templates, and only their raw complex responses and the spec's
+    limit (itself checked against closed forms in ``test_specs``).
     """
     phases = np.asarray(phases, float)
     mags = np.asarray(mags, float)
@@ -43,7 +44,9 @@ def oracle_forbidden(templates, spec, phases, mags, chunk=64) -> np.ndarray:
     out = np.zeros((omega.size, phases.size, mags.size), bool)
     g = 10.0 ** (mags / 20.0)
     for i in np.nonzero(active)[0]:
-        rel = templates.relative[i]
+        # from the raw responses, not TemplateSet.relative: a bug there must not move the
+        # engine and the oracle together
+        rel = templates.response[i] / templates.nominal[i]
         P = templates.response[i]
         P0 = templates.nominal[i]
         for j0 in range(0, phases.size, chunk):

@@ -1,5 +1,7 @@
 """Exact QFT bounds against the brute-force oracle, and the bound utilities."""
 
+import os
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -12,6 +14,9 @@ from qftlab import specs
 from qftlab.plant import ParametricPlant
 from qftlab.templates import TemplateSet, templates
 
+#: examples per property test; mutation testing lowers it to keep a run short (its score is
+#: then a lower bound for the full suite)
+EXAMPLES = int(os.environ.get("QFTLAB_HYPOTHESIS_EXAMPLES", "200"))
 MAG_STEP = 0.1
 MAGS = np.arange(-120.0, 160.0 + MAG_STEP / 2, MAG_STEP)
 
@@ -70,7 +75,7 @@ def a_spec(draw):
 phase_sets = st.lists(st.sampled_from(list(bd.phase_grid(1.0))), min_size=1, max_size=6)
 
 
-@settings(max_examples=200, deadline=None, derandomize=True,
+@settings(max_examples=EXAMPLES, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow])
 @given(plant_and_templates(), a_spec(), phase_sets)
 def test_exact_bounds_agree_with_brute_force(tpl, spec, phases):
@@ -80,7 +85,7 @@ def test_exact_bounds_agree_with_brute_force(tpl, spec, phases):
     assert disagreement_db(b, oracle, MAGS) <= MAG_STEP
 
 
-@settings(max_examples=200, deadline=None, derandomize=True,
+@settings(max_examples=EXAMPLES, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow])
 @given(plant_and_templates(), st.lists(a_spec(), min_size=2, max_size=3), phase_sets)
 def test_combined_bounds_are_the_union_of_forbidden_sets(tpl, spec_list, phases):
@@ -126,6 +131,12 @@ def test_outline_reduction_matches_all_points_on_the_paper_plant(which):
     up_a = np.nan_to_num(a.upper_db, nan=-1e9)
     up_b = np.nan_to_num(b.upper_db, nan=-1e9)
     np.testing.assert_allclose(up_a, up_b, atol=1e-6)
+    # the lower edges too (a bug that moves only the bottom of a bound, e.g. a wrong root
+    # of the quadratic, leaves the tops alone), and every forbidden interval
+    lo_a = np.nan_to_num(a.lower_db, nan=1e9)
+    lo_b = np.nan_to_num(b.lower_db, nan=1e9)
+    np.testing.assert_allclose(lo_a, lo_b, atol=1e-6)
+    assert disagreement_db(a, engine_mask(b, MAGS), MAGS) <= 1e-6
 
 
 def test_outline_mode_forbids_the_critical_point_inside_the_template():
@@ -142,8 +153,8 @@ def test_outline_mode_forbids_the_critical_point_inside_the_template():
     outline = bd.compute_bounds(tpl, spec, phases=ph, method="outline")
     points = bd.compute_bounds(tpl, spec, phases=ph, method="points")
     # vertical section of the template at relative phase 0 is [-10, 10] dB -> forbidden g
-    assert outline.forbidden(0, -180.0, np.array([-9.0, 0.0, 9.0])).all()
-    assert not outline.forbidden(0, -180.0, np.array([-11.0, 11.0])).any()
+    assert outline.forbidden(0, -180.0, np.array([-9.95, -9.0, 0.0, 9.0, 9.95])).all()
+    assert not outline.forbidden(0, -180.0, np.array([-10.05, -11.0, 10.05, 11.0])).any()
     assert not points.forbidden(0, -180.0, np.array([0.0])).any()
 
 
@@ -291,7 +302,7 @@ def gridded_templates(draw):
     return templates(plant, w, plant.grid(draw(st.integers(3, 6))))
 
 
-@settings(max_examples=200, deadline=None, derandomize=True,
+@settings(max_examples=EXAMPLES, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow])
 @given(gridded_templates(), a_spec(), st.lists(st.sampled_from(list(bd.phase_grid(1.0))),
                                                min_size=1, max_size=4))
@@ -368,3 +379,477 @@ def test_nichols_plots_draw_the_bounds_templates_and_loop():
     assert len(ax2.lines) >= 2
     plt.close(fig)
     plt.close(fig2)
+
+
+# ---------------------------------------------------------------------- loops off (-180, 0]
+def _brute_verdicts(tpl, spec, phase_deg, step=0.01, mags=(-50.0, 50.0)):
+    """The spec judged directly over every template sample on a fine magnitude scan of the
+    nominal loop at one phase: magnitudes (dB) and ``ok`` (n_omega, n_mag)."""
+    m = np.arange(mags[0], mags[1] + step / 2, step)
+    L0 = 10 ** (m / 20) * np.exp(1j * np.radians(phase_deg))
+    L = L0[None, :, None] * tpl.relative[:, None, :]
+    lim = spec.limit(tpl.omega)[:, None]
+    if spec.kind == "tracking":
+        T = np.abs(L / (1 + L))
+        return m, T.max(-1) <= lim * T.min(-1)
+    num = {"stability": np.abs(L), "sensitivity": np.ones(L.shape)}[spec.kind]
+    return m, np.all(num <= lim[..., None] * np.abs(1 + L), axis=-1)
+
+
+def _brute_margin(m, ok, mag_db):
+    """Signed dB distance from ``mag_db`` to the nearest verdict change (positive: holds)."""
+    here = np.argmin(np.abs(m - mag_db))
+    out = np.full(ok.shape[0], np.inf)
+    for i in range(ok.shape[0]):
+        change = np.nonzero(ok[i, 1:] != ok[i, :-1])[0]
+        if change.size:
+            d = np.abs(0.5 * (m[change] + m[change + 1]) - mag_db).min()
+            out[i] = d if ok[i, here] else -d
+        elif not ok[i, here]:
+            out[i] = -np.inf
+    return out
+
+
+@pytest.mark.parametrize("spec", [specs.Sensitivity(0.5), specs.RobustStability(1.2)],
+                         ids=["sensitivity", "stability"])
+def test_check_loop_judges_a_loop_at_its_wrapped_phase(spec):
+    """A loop at -200 deg (numpy's angle says +160), +20 deg or -370 deg is judged at its
+    phase in (-360, 0]: -200, -340, -10. Fails if check_loop drops the wrap (the loop is then
+    read at the grid's end, 0 deg) or wraps into (-180, 180] (nothing below -180 is found).
+    The margins are compared with a brute-force scan of the spec over every template sample."""
+    _, tpl = _paper_like(9)
+    b = bd.compute_bounds(tpl, spec, phases=bd.phase_grid(10.0), method="points")
+    for loop_phase, wrapped in ((-200.0, -200.0), (20.0, -340.0), (-370.0, -10.0),
+                                (-150.0, -150.0)):
+        m_scan, ok = _brute_verdicts(tpl, spec, wrapped)
+        for mag in (-10.0, 0.0, 12.0):
+            L = np.full(tpl.omega.size, 10 ** (mag / 20) * np.exp(1j * np.radians(loop_phase)))
+            m = bd.check_loop(b, L)
+            np.testing.assert_allclose(m["phase_deg"], wrapped, atol=1e-9)
+            expect = _brute_margin(m_scan, ok, mag)
+            got = m["margin_db"].to_numpy()
+            fin = np.isfinite(expect)
+            np.testing.assert_array_equal(np.isfinite(got), fin)
+            np.testing.assert_allclose(got[fin], expect[fin], atol=0.01)
+            np.testing.assert_array_equal(m["met"].to_numpy(), expect > 0)
+
+
+def _hand_bounds(phases):
+    """One frequency; forbidden (-inf, top) at a few phases, nothing elsewhere."""
+    top = {-190.0: 6.0, -180.0: 5.0, 0.0: 3.0}
+    lo = np.full((1, phases.size, 1), np.nan)
+    hi = np.full_like(lo, np.nan)
+    for ph, t in top.items():
+        j = int(np.argmin(np.abs(phases - ph)))
+        lo[0, j, 0], hi[0, j, 0] = -np.inf, t
+    return bd.Bounds("hand", np.array([1.0]), phases, lo, hi, np.array([True]),
+                     np.array([False]), ("hand",))
+
+
+@pytest.mark.parametrize("shuffle", [False, True], ids=["sorted", "shuffled_grid"])
+def test_check_loop_interpolates_or_falls_back_to_the_nearest_phase(shuffle):
+    """Between two bounded grid phases the margin is interpolated; next to a phase with no
+    bound the nearest grid phase decides (inf when that is the unbounded one), across the
+    0/-360 deg seam too, and the grid's order does not matter. Fails on a mixed-up nearest
+    choice (t < 0.5 reversed), on interpolating with an infinite margin, on a broken seam
+    (a loop at +3 deg must use the bound at 0 deg, one at -353 deg that at -350 deg), and
+    on an unsorted grid read as sorted."""
+    phases = bd.phase_grid(10.0)
+    if shuffle:
+        phases = np.random.default_rng(5).permutation(phases)
+    b = _hand_bounds(phases)
+    cases = [  # loop phase, loop dB, expected margin
+        (-178.0, 10.0, 5.0),     # nearest -180 (bounded, top 5 dB)
+        (-172.0, 10.0, np.inf),  # nearest -170 (unbounded)
+        (-185.0, 10.0, 4.5),     # halfway between tops 6 and 5 dB: interpolated
+        (-188.0, 10.0, 0.8 * 4.0 + 0.2 * 5.0),
+        (-180.0, 1.0, -4.0),     # inside the bound by 4 dB
+        (3.0, 10.0, 7.0),        # = -357: nearest 0 deg (top 3 dB)
+        (-353.0, 10.0, np.inf),  # nearest -350 (unbounded)
+        (-2.0, 10.0, 7.0),       # nearest 0 deg
+        (-8.0, 10.0, np.inf),    # nearest -10 (unbounded)
+    ]
+    for ph, mag, expect in cases:
+        L = np.array([10 ** (mag / 20) * np.exp(1j * np.radians(ph))])
+        m = bd.check_loop(b, L)
+        assert m["margin_db"].iloc[0] == pytest.approx(expect, abs=1e-9), (ph, mag)
+        assert bool(m["met"].iloc[0]) is (expect > 0)
+
+
+def _two_interval_bounds():
+    """Two frequencies on a 10 deg grid. At 1 rad/s: (-inf, 0) and (10, 20) dB at -180 deg,
+    (-5, 5) dB at -90 deg, (-inf, 3) dB at 0 deg. At 2 rad/s: (-inf, -1) dB at every phase."""
+    phases = bd.phase_grid(10.0)
+    lo = np.full((2, phases.size, 2), np.nan)
+    hi = np.full_like(lo, np.nan)
+    j = {p: int(np.argmin(np.abs(phases - p))) for p in (-180.0, -90.0, 0.0)}
+    lo[0, j[-180.0]], hi[0, j[-180.0]] = [-np.inf, 10.0], [0.0, 20.0]
+    lo[0, j[-90.0], 0], hi[0, j[-90.0], 0] = -5.0, 5.0
+    lo[0, j[0.0], 0], hi[0, j[0.0], 0] = -np.inf, 3.0
+    lo[1, :, 0], hi[1, :, 0] = -np.inf, -1.0
+    return bd.Bounds("stability", np.array([1.0, 2.0]), phases, lo, hi, np.array([True, True]),
+                     np.array([False, False]), ("stability",))
+
+
+def test_forbidden_reads_the_nearest_grid_phase_and_open_intervals():
+    """forbidden(i, phase, mag): the nearest grid phase on the circle (-359.9 and +10 deg are
+    next to 0 and -350 deg), open intervals (an edge itself is allowed), element-wise over
+    arrays of any shape. Fails on a distance that ignores the wrap, a closed interval, and a
+    reduction over the wrong axis."""
+    b = _two_interval_bounds()
+    ph = np.array([[-180.0, -182.0, -176.0], [-90.0, -359.9, 361.0]])
+    mag = np.array([[15.0, -1.0, 5.0], [4.9, 2.9, 2.9]])
+    want = np.array([[True, True, False], [True, True, True]])
+    np.testing.assert_array_equal(b.forbidden(0, ph, mag), want)
+    edges = np.array([0.0, 10.0, 20.0, 5.0 + 1e-9])
+    np.testing.assert_array_equal(b.forbidden(0, np.full(4, -180.0), edges), [False] * 4)
+    np.testing.assert_array_equal(b.forbidden(0, [-90.0, -90.0], [-5.0, 5.0]), [False, False])
+    np.testing.assert_array_equal(b.forbidden(0, [10.0, -173.0], [2.0, 15.0]),
+                                  [False, False])  # -350 deg and -170 deg: unbounded
+    np.testing.assert_array_equal(b.forbidden(1, [-90.0, 0.0], [-1.5, -0.5]), [True, False])
+    # nearest by half a degree, and across the seam: -185.5 is -190's, -355.4 is 0's
+    np.testing.assert_array_equal(b.forbidden(0, [-174.5, -185.5, -355.4], [15.0, 15.0, 2.0]),
+                                  [False, False, True])
+    np.testing.assert_array_equal(b.forbidden(-2, [-90.0], [0.0]), [True])  # = index 0
+    # NaN and infinite magnitudes are never inside an open interval
+    np.testing.assert_array_equal(b.forbidden(1, [-90.0] * 3, [np.nan, -np.inf, np.inf]),
+                                  [False, False, False])
+    for i in (2, -3):
+        with pytest.raises(ValueError, match=r"^i must index one of the 2 design frequencies"):
+            b.forbidden(i, [-90.0], [0.0])
+    with pytest.raises(TypeError, match=r"^i\b"):
+        b.forbidden("0", [-90.0], [0.0])
+    with pytest.raises(TypeError, match=r"^phase_deg\b"):
+        b.forbidden(0, "a", [0.0])
+    with pytest.raises(TypeError, match=r"^mag_db\b"):
+        b.forbidden(0, [-90.0], "a")
+    with pytest.raises(ValueError, match=r"^phase_deg and mag_db must broadcast together"):
+        b.forbidden(0, [-90.0, -80.0], [0.0, 1.0, 2.0])
+
+
+def test_check_loop_margin_to_the_nearest_of_several_intervals():
+    """With two intervals at a phase the margin is to the nearest edge of either, negative
+    by the depth inside the nearer edge, zero on an edge (met); a different bound at the
+    other frequency is judged separately. Fails on an edge sign (m + lo), on a closed or
+    unions-with-or interval test, and on minima taken across frequencies."""
+    b = _two_interval_bounds()
+    for mag, expect in ((5.0, 5.0), (15.0, -5.0), (12.0, -2.0), (25.0, 5.0), (-3.0, -3.0),
+                        (10.0, 0.0), (0.0, 0.0), (20.0, 0.0)):
+        L = 10 ** (np.array([mag, mag]) / 20) * np.exp(1j * np.radians(-180.0))
+        m = bd.check_loop(b, L)
+        assert m["margin_db"].iloc[0] == pytest.approx(expect, abs=1e-9), mag
+        assert m["margin_db"].iloc[1] == pytest.approx(mag + 1.0, abs=1e-9), mag
+        np.testing.assert_array_equal(m["met"], [expect >= 0, mag + 1.0 >= 0])
+
+
+def test_check_loop_takes_a_transfer_function_a_callable_or_values():
+    """The three forms of L0 give the same margins, evaluated at s = j w (not 2j w, j/w)."""
+    _, tpl = _paper_like(5)
+    b = bd.compute_bounds(tpl, specs.Sensitivity(0.5), phases=bd.phase_grid(5.0))
+    import control
+
+    G = control.tf([30.0, 20.0], [0.05, 1.0]) * control.tf([0.62], [1.0, 0.01, 0.0])
+    vals = np.array([complex(G(1j * w)) for w in tpl.omega])
+    a = bd.check_loop(b, G)
+    c = bd.check_loop(b, lambda s: 30.0 * (s + 2.0 / 3.0) / (0.05 * s + 1.0) * 0.62 / (s * (s + 0.01)))
+    v = bd.check_loop(b, vals)
+    for m in (a, c):
+        np.testing.assert_allclose(m["margin_db"], v["margin_db"], rtol=1e-9)
+        np.testing.assert_allclose(m["phase_deg"], v["phase_deg"], atol=1e-9)
+    np.testing.assert_allclose(v["mag_db"], 20 * np.log10(np.abs(vals)), atol=1e-12)
+    assert np.ptp(v["margin_db"]) > 1.0  # the frequencies are told apart
+
+
+def test_compute_all_passes_its_arguments_on():
+    """compute_all uses the phase grid, method and on_infeasible it is given, for every spec
+    and for the intersection, and refuses a spec named "combined"."""
+    plant = ParametricPlant(lambda s, a: a / (s + 1.0), {"a": (1.0, 2.0)})
+    tpl = templates(plant, [1.0, 3.0], plant.grid(5))
+    ph = bd.phase_grid(30.0)
+    out = bd.compute_all(tpl, [specs.RobustStability(1.2), specs.Tracking(0.5, name="bad")],
+                         phases=ph, method="points", on_infeasible="flag")
+    for b in out.values():
+        np.testing.assert_array_equal(b.phases, ph)
+        assert b.method == "points"
+    assert not out["combined"].feasible and out["stability"].feasible
+    with pytest.raises(ValueError, match="combined"):
+        bd.compute_all(tpl, [specs.RobustStability(1.2, name="combined")], phases=ph)
+
+
+def test_dataframe_round_trip_keeps_everything():
+    """Bounds -> rows -> Bounds restores name, grids, every interval (several per phase),
+    the active and infeasible flags and the spec names, and picks one spec out of a table
+    holding several. Fails on a row key that mixes phases or frequencies, a lost rank
+    (several intervals at one phase), the spec filter inverted, and flags not rebuilt."""
+    b = _two_interval_bounds()
+    other = bd.Bounds("tracking", b.omega, b.phases, b.lo[:, :, :1] - 50.0, b.hi[:, :, :1] - 50.0,
+                      b.active, b.infeasible, ("tracking",))
+    df = pd.concat([b.to_dataframe(), other.to_dataframe()], ignore_index=True)
+    back = bd.Bounds.from_dataframe(df, b.omega, b.phases, spec="stability")
+    assert back.spec == "stability" and back.specs == ("stability",)
+    np.testing.assert_array_equal(back.omega, b.omega)
+    np.testing.assert_array_equal(back.phases, b.phases)
+    np.testing.assert_array_equal(back.lo, b.lo)
+    np.testing.assert_array_equal(back.hi, b.hi)
+    np.testing.assert_array_equal(back.active, [True, True])
+    np.testing.assert_array_equal(back.infeasible, [False, False])
+    only = bd.Bounds.from_dataframe(other.to_dataframe(), b.omega, b.phases)
+    assert only.spec == "tracking"
+    np.testing.assert_array_equal(only.hi[..., 0], other.hi[..., 0])
+    # an inactive frequency has no rows and comes back inactive; a fully forbidden one
+    # comes back infeasible
+    lo = np.full((2, 3, 1), np.nan)
+    hi = np.full_like(lo, np.nan)
+    lo[1], hi[1] = -np.inf, np.inf
+    full = bd.Bounds("x", np.array([1.0, 2.0]), np.array([-270.0, -180.0, -90.0]), lo, hi,
+                     np.array([False, True]), np.array([False, True]), ("x",))
+    back = bd.Bounds.from_dataframe(full.to_dataframe(), full.omega, full.phases)
+    np.testing.assert_array_equal(back.active, [False, True])
+    np.testing.assert_array_equal(back.infeasible, [False, True])
+    empty = bd.Bounds.from_dataframe(full.to_dataframe().iloc[:0], full.omega, full.phases)
+    assert empty.spec == "combined" and not empty.active.any()
+    # more frequencies than phases: rows of different (frequency, phase) stay apart
+    many = bd.Bounds("x", np.array([1.0, 2.0, 3.0, 4.0, 5.0]), np.array([-240.0, -120.0, 0.0]),
+                     np.arange(15.0).reshape(5, 3, 1), np.arange(15.0).reshape(5, 3, 1) + 0.5,
+                     np.ones(5, bool), np.zeros(5, bool), ("x",))
+    back = bd.Bounds.from_dataframe(many.to_dataframe(), many.omega, many.phases)
+    np.testing.assert_array_equal(back.lo, many.lo)
+    np.testing.assert_array_equal(back.hi, many.hi)
+    # two intervals at a (frequency, phase) that is not the first row's
+    lo2 = np.full((5, 3, 2), np.nan)
+    hi2 = np.full_like(lo2, np.nan)
+    lo2[..., 0], hi2[..., 0] = many.lo[..., 0], many.hi[..., 0]
+    lo2[3, 1, 1], hi2[3, 1, 1] = 40.0, 41.0
+    two = bd.Bounds("x", many.omega, many.phases, lo2, hi2, many.active, many.infeasible, ("x",))
+    back = bd.Bounds.from_dataframe(two.to_dataframe(), two.omega, two.phases)
+    np.testing.assert_array_equal(back.lo, lo2)
+    np.testing.assert_array_equal(back.hi, hi2)
+    one_row = bd.Bounds.from_dataframe(two.to_dataframe().iloc[:1], two.omega, two.phases)
+    assert one_row.spec == "x" and np.count_nonzero(~np.isnan(one_row.lo)) == 1
+
+
+def test_summary_counts_and_edges_per_frequency():
+    """summary: per frequency, the number of bounded phases, the highest top edge, and the top
+    edge at the requested phases (nearest grid phase on the circle: +180 is -180, -365 is
+    -5 -> 0 deg's neighbour). Fails on counts or maxima taken over all frequencies and on a
+    phase lookup that ignores the wrap."""
+    b = _two_interval_bounds()
+    s = b.summary(phases=(180.0, -90.0, -365.0, -178.0))
+    np.testing.assert_array_equal(s["phases_bounded"], [3, b.phases.size])
+    np.testing.assert_array_equal(s["top_max_db"], [20.0, -1.0])
+    np.testing.assert_array_equal(s["top_at_180"], [20.0, -1.0])
+    np.testing.assert_array_equal(s["top_at_-90"], [5.0, -1.0])
+    np.testing.assert_array_equal(s["top_at_-178"], [20.0, -1.0])
+    assert np.isnan(s["top_at_-365"].iloc[0]) and s["top_at_-365"].iloc[1] == -1.0
+    assert list(s["feasible"]) == [True, True] and list(s["active"]) == [True, True]
+
+
+def test_critical_region_of_outline_polygons_against_a_point_in_polygon_test():
+    """The gains (dB) at which the outline polygon of L0·P/P0 encloses -1, for a square and
+    a C-shaped (non-convex) outline at two frequencies, against matplotlib's point-in-polygon
+    test of (-180 - phase, -gain) on a fine gain grid. A column through both bars of the C
+    gives two separate intervals. Fails on a wrong target phase (+180, a wrap of 361),
+    crossings found with a ring rolled the wrong way or over both frequencies, an odd
+    crossing count kept, and intervals whose ends are not negated and swapped."""
+    from matplotlib.path import Path
+
+    square = np.array([(-30, -10), (0, -10), (30, -10), (30, 10), (0, 10), (-30, 10), (-30, 0),
+                       (-30, -5)], float)
+    c_shape = np.array([(-20, -10), (20, -10), (20, -5), (-10, -5), (-10, 5), (20, 5),
+                        (20, 10), (-20, 10)], float)
+    th = np.stack([square[:, 0], c_shape[:, 0]])
+    R = np.stack([square[:, 1], c_shape[:, 1]])
+    phases = np.array([-180.0, -195.0, -165.0, -199.0, -100.0, -340.0, 0.0, -175.0, -187.0,
+                       -155.0, -152.0, -170.5])
+    lo, hi = bd._critical_inside(th, R, phases)
+    assert lo.shape[:2] == hi.shape[:2] == (2, phases.size)
+    g = np.arange(-20.0, 20.0, 0.05) + 0.025
+    for i, poly in enumerate((square, c_shape)):
+        path = Path(np.vstack([poly, poly[:1]]), closed=True)
+        for j, ph in enumerate(phases):
+            target = -180.0 - ph
+            target = poly[:, 0].min() + np.mod(target - poly[:, 0].min(), 360.0)
+            inside = path.contains_points(np.column_stack([np.full(g.size, target), -g]))
+            mine = np.any((g[:, None] > lo[i, j][None, :]) & (g[:, None] < hi[i, j][None, :]), 1)
+            np.testing.assert_array_equal(mine, inside, err_msg=f"{i} {ph}")
+    # the C at -180 deg: relative phase 0 crosses both bars, R in [-10, -5] and [5, 10]
+    ok = np.isfinite(lo[1, 0])
+    np.testing.assert_allclose(np.sort(lo[1, 0][ok]), [-10.0, 5.0])
+    np.testing.assert_allclose(np.sort(hi[1, 0][ok]), [-5.0, 10.0])
+    assert np.isfinite(lo[0, 0]).sum() == 1  # the square: one interval
+    # nothing to enclose: every target phase outside the outline (-100 deg), or on its
+    # right edge (-210 deg: no crossing); one NaN slot per (frequency, phase)
+    for ph in (-100.0, -210.0):
+        lo, hi = bd._critical_inside(th[:1], R[:1], np.array([ph]))
+        assert lo.shape == hi.shape == (1, 1, 1)
+        assert np.isnan(lo).all() and np.isnan(hi).all()
+
+
+def test_combine_accepts_a_list_and_keeps_what_it_merged():
+    """combine(list) equals combine(*list); the result carries the name, the merged specs,
+    the phase grid and, per frequency, "active" if any part is; bounds on other frequencies
+    (by 1e-7 relative) or another phase grid are refused; bad arguments are named.
+    Fails on a list form read as one bound, activity reduced over all frequencies, and a
+    frequency check with numpy's default 1e-5 tolerance."""
+    plant = ParametricPlant(lambda s, a: a / (s + 1.0), {"a": (1.0, 2.0)})
+    tpl = templates(plant, [1.0, 3.0], plant.grid(5))
+    ph = bd.phase_grid(30.0)
+    a = bd.compute_bounds(tpl, specs.RobustStability(1.2), phases=ph)
+    b = bd.compute_bounds(tpl, specs.Sensitivity(specs.Limit.table(tpl.omega, [0.5, np.nan]),
+                                                 name="disturbance"), phases=ph)
+    np.testing.assert_array_equal(b.active, [True, False])
+    c1 = bd.combine([a, b], name="both")
+    c2 = bd.combine(a, b, name="both")
+    assert c1.spec == c2.spec == "both" and c1.specs == ("stability", "disturbance")
+    assert c1.meta == {"combined": ["stability", "disturbance"]}
+    np.testing.assert_array_equal(c1.lo, c2.lo)
+    np.testing.assert_array_equal(c1.phases, ph)
+    np.testing.assert_array_equal(bd.combine(b, b).active, [True, False])
+    np.testing.assert_array_equal(c1.active, [True, True])
+    shifted = bd.Bounds(a.spec, a.omega * (1 + 1e-7), a.phases, a.lo, a.hi, a.active,
+                        a.infeasible, a.specs)
+    with pytest.raises(ValueError, match="design frequencies"):
+        bd.combine(a, shifted)
+    with pytest.raises(ValueError, match=r"^bounds: combine needs at least one Bounds"):
+        bd.combine()
+    with pytest.raises(TypeError, match=r"^bounds\[1\] must be a qftlab\.bounds\.Bounds"):
+        bd.combine(a, "x")
+    with pytest.raises(TypeError, match=r"^name\b"):
+        bd.combine(a, name=5)
+    with pytest.raises(TypeError, match=r"^specs must be a list"):
+        bd.compute_all(tpl, specs.RobustStability(1.2), phases=ph)
+    with pytest.raises(ValueError, match=r"^specs must hold at least one"):
+        bd.compute_all(tpl, [], phases=ph)
+    with pytest.raises(TypeError, match=r"^specs\[1\] must be a qftlab\.specs\.Spec"):
+        bd.compute_all(tpl, [specs.RobustStability(1.2), "x"], phases=ph)
+    with pytest.raises(ValueError, match=r"^phases\b"):
+        bd.compute_all(tpl, [specs.RobustStability(1.2)], phases=[])
+
+
+def _reference_margin(grid, intervals, phase, mag):
+    """check_loop's documented rule, written out plainly for one loop point: the two grid
+    phases around the loop's phase on the circle, the signed distance to each one's
+    intervals, linear interpolation when both are finite, else the nearer one's."""
+    p = phase - 360.0 * np.ceil(phase / 360.0)
+    g = np.sort(grid)
+    a = g[g <= p].max() if np.any(g <= p) else g.max() - 360.0
+    b = g[g > p].min() if np.any(g > p) else g.min() + 360.0
+
+    def dist(q):
+        k = int(np.argmin(np.abs(((grid - q) + 180.0) % 360.0 - 180.0)))
+        ivs = intervals[k]
+        if not ivs:
+            return np.inf
+        inside = [min(mag - lo, hi - mag) for lo, hi in ivs if lo < mag < hi]
+        if inside:
+            return -min(inside)
+        return min(min(abs(mag - lo), abs(mag - hi)) for lo, hi in ivs)
+
+    t = (p - a) / (b - a)
+    da, db = dist(a), dist(b)
+    if np.isfinite(da) and np.isfinite(db):
+        return (1 - t) * da + t * db
+    return da if t < 0.5 else db
+
+
+def test_check_loop_against_a_plain_reference_on_random_grids():
+    """Random, unevenly spaced and shuffled phase grids with zero to two random intervals
+    per phase (some open below), loops at random phases in [-720, 360] deg, on grid phases
+    and 360 deg away from them: check_loop equals a plain reference of its rule. Fails on
+    any slip in the seam handling, the neighbour search, the step or the nearest fallback."""
+    rng = np.random.default_rng(7)
+    full = bd.phase_grid(1.0)
+    for _ in range(40):
+        grid = rng.permutation(rng.choice(full, size=int(rng.integers(3, 25)), replace=False))
+        intervals = []
+        for _ in grid:
+            ivs = []
+            for _ in range(int(rng.choice([0, 0, 1, 2]))):
+                lo, hi = np.sort(rng.uniform(-30.0, 30.0, 2))
+                ivs.append((-np.inf if rng.random() < 0.3 else lo, hi))
+            intervals.append(sorted(ivs))
+        width = max(1, max(len(v) for v in intervals))
+        lo = np.full((1, grid.size, width), np.nan)
+        hi = np.full_like(lo, np.nan)
+        for j, ivs in enumerate(intervals):  # overlapping random intervals: merge first
+            for m, (a, c) in enumerate(ivs):
+                lo[0, j, m], hi[0, j, m] = a, c
+        mlo, mhi = bd._merge(lo, hi)
+        merged = [[(x, y) for x, y in zip(mlo[0, j], mhi[0, j], strict=True) if not np.isnan(x)]
+                  for j in range(grid.size)]
+        b = bd.Bounds("r", np.array([1.0]), grid, mlo, mhi, np.array([True]),
+                      np.array([False]), ("r",))
+        phases = np.r_[rng.uniform(-720.0, 360.0, 6), grid[:2], grid[:2] + 360.0,
+                       grid[:1] - 360.0]
+        for ph in phases:
+            mag = rng.uniform(-40.0, 40.0)
+            L = np.array([10 ** (mag / 20) * np.exp(1j * np.radians(ph))])
+            got = bd.check_loop(b, L)["margin_db"].iloc[0]
+            want = _reference_margin(grid, merged, ph, mag)
+            assert got == pytest.approx(want, abs=1e-7), (grid, ph, mag)
+
+
+def test_bounds_api_arguments_are_named_in_errors():
+    """Refused arguments of summary, from_dataframe, to_dataframe and check_loop are named
+    first in the error (the house rule); an empty phase list in summary is allowed (no
+    top_at columns); a loop of zero or infinite gain is refused at any frequency."""
+    import control
+
+    b = _two_interval_bounds()
+    df = b.to_dataframe()
+    assert list(b.summary(phases=[]).columns) == ["omega", "active", "feasible",
+                                                  "phases_bounded", "top_max_db"]
+    tf2 = control.tf([[[1.0]], [[1.0]]], [[[1.0, 1.0]], [[1.0, 2.0]]])
+    _, tpl = _paper_like(5)
+    cases = [
+        (lambda: b.summary(phases="a"), TypeError, r"^phases must be phases in degrees"),
+        (lambda: b.summary(phases=[[1.0]]), ValueError, r"^phases must be phases in degrees with 1"),
+        (lambda: bd.Bounds.from_dataframe("x", b.omega, b.phases), TypeError, r"^df must be a pandas DataFrame"),
+        (lambda: bd.Bounds.from_dataframe(df.drop(columns="omega"), b.omega, b.phases), ValueError, r"^df lacks the columns \['omega'\]"),
+        (lambda: bd.Bounds.from_dataframe(df, b.omega, "a"), TypeError, r"^phases must be phases in degrees"),
+        (lambda: bd.Bounds.from_dataframe(df, b.omega, [[1.0]]), ValueError, r"^phases must be phases in degrees with 1"),
+        (lambda: bd.Bounds.from_dataframe(df, b.omega, b.phases, spec=5), TypeError, r"^spec\b"),
+        (lambda: b.to_dataframe(joint=[1, 2]), ValueError, r"^column joint=\[1, 2\] must be one constant"),
+        (lambda: b.to_dataframe(joint=np.ones(2)), ValueError, r"^column joint="),
+        (lambda: bd.check_loop("b", np.ones(2)), TypeError, r"^bounds must be a qftlab\.bounds\.Bounds"),
+        (lambda: bd.check_loop(b, np.ones(2), templates="t"), TypeError, r"^templates must be a qftlab\.templates\.TemplateSet or None"),
+        (lambda: bd.check_loop(b, np.ones(2), templates=tpl), ValueError, r"^templates must have the design frequencies of bounds"),
+        (lambda: bd.check_loop(b, "ab"), TypeError, r"^L0 must be a control\.TransferFunction, a callable f\(s\) or complex values at the design frequencies"),
+        (lambda: bd.check_loop(b, lambda s: np.array(["a", "b"])), TypeError, r"^L0 must be .*; its values are of type"),
+        (lambda: bd.check_loop(b, tf2), ValueError, r"^L0 must be a SISO system, got 2x1"),
+        (lambda: bd.check_loop(b, np.array([1.0, 0.0])), ValueError, r"^L0 must be finite and non-zero"),
+        (lambda: bd.check_loop(b, np.array([1.0, np.inf])), ValueError, r"^L0 must be finite and non-zero"),
+        (lambda: bd.check_loop(b, np.array([np.nan, 1.0])), ValueError, r"^L0 must be finite and non-zero"),
+    ]
+    for call, error, message in cases:
+        with pytest.raises(error, match=message):
+            call()
+    assert bd.check_loop(b, np.array([1.0, 1.0]))["met"].tolist() == [False, True]  # L0 = 1 is valid
+
+
+def test_bounds_index_finds_a_design_frequency_or_refuses():
+    """index(omega): the design frequency equal to omega (to 1e-9 relative), else a
+    ValueError; a non-positive or non-numeric omega is refused naming it."""
+    b = _two_interval_bounds()
+    assert b.index(1.0) == 0 and b.index(2.0 * (1 + 1e-12)) == 1
+    for bad in (1.5, 2.0 * (1 + 1e-7), 0.5):
+        with pytest.raises(ValueError, match=r"is not a design frequency of these bounds"):
+            b.index(bad)
+    for bad in (0.0, -2.0):
+        with pytest.raises(ValueError, match=r"^omega must be positive \(rad/s\)"):
+            b.index(bad)
+    with pytest.raises(TypeError, match=r"^omega\b"):
+        b.index("1")
+
+
+def test_chain_reduce_joins_only_overlapping_neighbours():
+    """The pre-merge joins a run only where each interval overlaps the next: (0,1), (5,6),
+    (1,2) has no overlapping neighbours, so the union stays three pieces (a check against
+    the run's first interval instead of the neighbour would glue (5,6) and (1,2) into
+    (1,6))."""
+    lo = np.array([[0.0, 5.0, 1.0]])
+    hi = np.array([[1.0, 6.0, 2.0]])
+    clo, chi = bd._chain_reduce(lo, hi)
+    mlo, mhi = bd._merge(clo, chi)
+    np.testing.assert_array_equal(mlo[0], [0.0, 5.0])
+    np.testing.assert_array_equal(mhi[0], [2.0, 6.0])

@@ -405,3 +405,63 @@ def test_coverage_of_the_error_envelope():
     np.testing.assert_allclose(res.coverage(["lo", "half"]), [51 / 101, 1.0])
     with pytest.raises(ValueError, match="subset"):
         res.coverage(["nope"])
+
+
+class _LinearArm:
+    """A decoupled linear 'arm' with a known answer: tau_i = m_i q_i'' + d_i q_i' + G_i, so
+    that q_i = (1/m_i)/(s(s + d_i/m_i)) once the constant 'gravity' G is taken off."""
+
+    m = np.array([1.25, 0.4])
+    d = np.array([2.5, 6.0])
+    G = np.array([3.0, -1.0])
+
+    def __init__(self, cubic=0.0):
+        self.cubic = cubic  # N·m/(rad/s)^3 of cubic damping on joint 2 (0: linear)
+
+    def inverse_dynamics(self, q, qd, qdd):
+        extra = np.stack([np.zeros_like(qd[..., 1]), self.cubic * qd[..., 1] ** 3], -1)
+        return self.m * qdd + self.d * qd + self.G + extra
+
+    def gravity(self, q):
+        return np.broadcast_to(self.G, np.shape(q))
+
+
+def test_identify_trajectories_recovers_a_known_plant_and_its_fit_percent():
+    """identify_trajectories on records with a known answer: P11 = 0.8/(s(s+2)),
+    P22 = 2.5/(s(s+15)), no coupling. The gains and poles come back to 1e-5 relative, the
+    coupling gains below 1e-8, and the output fits above 99.999 %. A model with 10 % more gain
+    has, from rest on this record, the fit 100 (1 - 0.1 ||y - y0|| / ||y - mean y||), checked
+    to 0.001 percentage points. Fails on gravity not taken off the torques, on a fit percent
+    with the wrong norm (e.g. squared), on swapped outputs or elements, and on a fit that
+    only roughly recovers the plant."""
+    arm = _LinearArm()
+    fits, models = idf.identify_trajectories(arm, [SHORT_MOTION])
+    row = fits.set_index("element")
+    a_true, b_true = 1 / arm.m, arm.d / arm.m
+    for k, name in enumerate(("P11", "P22")):
+        assert row.loc[name, "a"] == pytest.approx(a_true[k], rel=1e-5)
+        assert row.loc[name, "b"] == pytest.approx(b_true[k], rel=1e-5)
+        assert row.loc[name, "fit_percent"] > 99.999
+        q = f"q{k + 1}{k + 1}"  # uncoupled: q_ii = P_ii exactly
+        assert (row.loc[q, "a"], row.loc[q, "b"]) == pytest.approx((a_true[k], b_true[k]), rel=1e-5)
+        assert row.loc[q, "fit_percent"] == pytest.approx(100.0, abs=1e-6)
+    assert abs(row.loc["P12", "a"]) < 1e-8 and abs(row.loc["P21", "a"]) < 1e-8
+    t, u, y = idf.torque_record(arm, SHORT_MOTION)
+    np.testing.assert_allclose(u, arm.m * SHORT_MOTION.qdd + arm.d * SHORT_MOTION.qd,
+                               rtol=1e-12, atol=1e-12)
+    _, u_all, _ = idf.torque_record(arm, SHORT_MOTION, gravity="include")
+    np.testing.assert_allclose(u_all - u, np.broadcast_to(arm.G, u.shape), atol=1e-12)
+    model = models[SHORT_MOTION.name]
+    big = idf.MimoIntegratorLag(a=1.1 * model.a, b=model.b)
+    table = idf.validation_table(arm, {"same": model, "big": big}, SHORT_MOTION).set_index("model")
+    for i, col in enumerate(("fit_q1", "fit_q2")):
+        dev = y[:, i] - y[0, i]
+        expect = 100 * (1 - 0.1 * np.linalg.norm(dev) / np.linalg.norm(y[:, i] - y[:, i].mean()))
+        assert table.loc["big", col] == pytest.approx(expect, abs=1e-3)
+        assert table.loc["same", col] > 99.999
+        assert table.loc["big", col] < 90.0
+    # a fit percent belongs to its output: with a nonlinearity on joint 2 only, the P2j rows
+    # carry the (worse) fit of q2 and the P1j rows the fit of q1
+    rough = idf.identify_trajectories(_LinearArm(cubic=20.0), [SHORT_MOTION])[0]
+    fp = rough.set_index("element")["fit_percent"]
+    assert fp["P11"] == fp["P12"] > 99.99 and fp["P21"] == fp["P22"] < 99.0

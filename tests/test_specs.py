@@ -115,3 +115,292 @@ def test_tracking_model_inputs_checked():
     for kw in ({"overshoot": 0.0}, {"overshoot": 1.5}, {"settling_time": -1.0}):
         with pytest.raises(ValueError):
             specs.tracking_models(**kw)
+
+
+def test_tracking_spread_is_the_ratio_of_the_model_magnitudes():
+    """lambda(w) = |Tu(jw)|/|Tl(jw)| with the models written out from their parameters:
+    Tu = wn^2 (jw/z + 1)/(wn^2 - w^2 + 2j zeta wn w), Tl = 1/((jw/p + 1)^2 (jw/q + 1)). Fails on
+    the ratio inverted (|Tl|/|Tu|, below 1 at high frequency), on a model built with a dropped
+    factor (a single pole p, wn instead of wn^2 in the zero term, zeta without its 2), and on
+    a limit that is not evaluated at the frequencies asked for."""
+    par = specs.tracking_model_parameters(0.05, 0.08)
+    tu, tl = specs.tracking_models(0.05, 0.08)
+    wn, zeta, z = par["omega_n"], par["zeta"], par["zero"]
+    p, q = par["pole"], par["extra_pole"]
+    assert z == pytest.approx(5.0 * wn) and q == pytest.approx(5.0 * p)
+    w = np.r_[np.logspace(-2, 4, 61), 0.7, 2.0]
+    jw = 1j * w
+    Tu = wn**2 * (jw / z + 1) / (wn**2 - w**2 + 2j * zeta * wn * w)
+    Tl = 1 / ((jw / p + 1) ** 2 * (jw / q + 1))
+    np.testing.assert_allclose(np.abs(np.asarray(tu(jw)).ravel()), np.abs(Tu), rtol=1e-12)
+    np.testing.assert_allclose(np.abs(np.asarray(tl(jw)).ravel()), np.abs(Tl), rtol=1e-12)
+    spec = specs.Tracking.from_models(tu, tl)
+    np.testing.assert_allclose(spec.limit(w), np.abs(Tu) / np.abs(Tl), rtol=1e-12)
+    # the design frequencies of the paper, one at a time and all together
+    design = np.array([0.01, 0.7, 2.0, 10.0, 100.0, 1000.0, 10000.0])
+    lam = spec.limit(design)
+    for wi, li in zip(design, lam, strict=True):
+        assert spec.limit([wi])[0] == pytest.approx(li, rel=1e-12)
+    assert lam[0] == pytest.approx(1.0, abs=1e-4) and lam[-1] > 100
+    # the numbers used by the bound oracle: spec.active and spec.limit agree with this
+    assert spec.active(design).all()
+
+
+def test_table_1_limits_at_and_between_the_design_frequencies():
+    """Table 1 as the disturbance limits: exactly the published delta at each design
+    frequency, NaN (no spec) at the blank entry, log-log interpolation in between and NaN
+    next to a blank. Fails on a table shifted by one frequency, on linear instead of log-log
+    interpolation, and on a blank that is filled in."""
+    from qftlab import paper
+
+    pub = paper.load()
+    omega = pub.design_frequencies
+    table1 = {1: [0.0001, 0.0050, 0.0286, 0.2044, 0.9555, 0.9999, 1.0000],
+              2: [np.nan, 0.0005, 0.0016, 0.0084, 0.1701, 0.9023, 0.9992]}
+    for joint, delta in table1.items():
+        s = specs.Sensitivity(specs.Limit.table(omega, pub.disturbance_bounds[joint]))
+        np.testing.assert_array_equal(s.limit(omega), delta)
+        np.testing.assert_array_equal(s.active(omega), np.isfinite(delta))
+        mid = np.sqrt(omega[:-1] * omega[1:])  # geometric midpoints
+        d = np.asarray(delta)
+        expect = np.sqrt(d[:-1] * d[1:])  # log-log: the geometric mean of the neighbours
+        np.testing.assert_allclose(s.limit(mid), expect, rtol=1e-12)
+        third = omega[:-1] ** (2 / 3) * omega[1:] ** (1 / 3)
+        np.testing.assert_allclose(s.limit(third), d[:-1] ** (2 / 3) * d[1:] ** (1 / 3),
+                                   rtol=1e-12)
+
+
+def test_analytic_model_steps_match_numerical_step_responses():
+    """The closed-form steps behind the tracking models, against scipy's step responses of
+    (s/c + 1)/(s^2 + 2 zeta s + 1) and 1/((s+1)^2 (s/d + 1)) from t = 0 on. Fails on a sign or
+    a power in the partial fractions, including terms that are negligible at the settling
+    time (the e^{-d t} term of Tl), which no settling-time check can see."""
+    t = np.linspace(0.0, 20.0, 4001)
+    for zeta, c in ((0.3, 2.0), (0.69, 5.0), (0.9, 50.0)):
+        _, y = scipy.signal.step(([1.0 / c, 1.0], [1.0, 2 * zeta, 1.0]), T=t)
+        np.testing.assert_allclose(specs._tu_step(t, zeta, c), y, atol=1e-9)
+    for d in (1.5, 5.0, 20.0):
+        _, y = scipy.signal.step(([1.0], np.polymul([1.0, 2.0, 1.0], [1.0 / d, 1.0])), T=t)
+        np.testing.assert_allclose(specs._tl_step(t, d), y, atol=1e-9)
+
+
+@pytest.mark.parametrize("zeta", [0.1, 0.3, 0.69, 0.9])
+def test_overshoot_and_settling_of_the_upper_model(zeta):
+    """Without the zero (c huge) the overshoot is exp(-pi zeta / sqrt(1 - zeta^2)); the
+    settling time is the last time the step leaves the band: there |y - 1| equals the band
+    to 1e-9 and it stays inside afterwards. Fails on a search window too short for heavy
+    damping or light damping (the first peak or the last exit missed) and on a loose root
+    tolerance."""
+    c = 1e9
+    expect = np.exp(-np.pi * zeta / np.sqrt(1 - zeta**2))
+    assert specs._tu_overshoot(zeta, c) == pytest.approx(expect, rel=1e-6)
+    for cc, band in ((c, 0.02), (3.0, 0.05)):
+        ts = specs._tu_settling(zeta, cc, band)
+        assert abs(abs(specs._tu_step(ts, zeta, cc) - 1.0) - band) < 1e-9
+        after = ts + np.linspace(1e-6, 20.0 / zeta, 200001)
+        assert np.all(np.abs(specs._tu_step(after, zeta, cc) - 1.0) <= band)
+        before = ts - np.linspace(1e-3, 0.5, 50)
+        assert np.any(np.abs(specs._tu_step(before, zeta, cc) - 1.0) > band)
+
+
+def test_tracking_model_parameters_arguments_and_defaults():
+    """Defaults are the documented ones (5 %, 0.08 s, factors 5 and 5, 2 % band), every
+    argument reaches the models, and values just outside each range are refused with the
+    argument named. Fails on an off-by-one range (overshoot 1, settling time 0, band 0,
+    pole_factor 1 accepted), or a default or argument dropped on the way to the models."""
+    par = specs.tracking_model_parameters()
+    assert par == specs.tracking_model_parameters(0.05, 0.08, 5.0, 5.0, 0.02)
+    assert set(par) == {"overshoot", "settling_time", "band", "zeta_2nd", "omega_n_2nd", "zeta",
+                        "omega_n", "zero", "pole", "extra_pole", "zero_factor", "pole_factor"}
+    assert (par["overshoot"], par["settling_time"], par["band"]) == (0.05, 0.08, 0.02)
+    assert (par["zero_factor"], par["pole_factor"]) == (5.0, 5.0)
+    assert specs.tracking_model_parameters(pole_factor=1.5)["extra_pole"] == pytest.approx(
+        1.5 * specs.tracking_model_parameters(pole_factor=1.5)["pole"])
+    assert specs.tracking_model_parameters(zero_factor=2.0)["zero_factor"] == 2.0
+
+    def coefficients(models):
+        return [np.concatenate([np.ravel(x) for x in control.tfdata(m)]) for m in models]
+
+    for kw in ({}, {"band": 0.05}, {"settling_time": 0.2}, {"zero_factor": 3.0},
+               {"pole_factor": 2.0}, {"overshoot": 0.1}):
+        p = specs.tracking_model_parameters(**kw)
+        tu, tl = specs.tracking_models(**kw)
+        wn, z = p["omega_n"], p["zero"]
+        assert complex(tu(1j * wn)) == pytest.approx(
+            wn**2 * (1j * wn / z + 1) / (2j * p["zeta"] * wn**2), rel=1e-12)
+        assert abs(complex(tl(1j * p["pole"]))) == pytest.approx(
+            1 / (2 * abs(1j * p["pole"] / p["extra_pole"] + 1)), rel=1e-12)
+    for a, b in zip(coefficients(specs.tracking_models()),
+                    coefficients(specs.tracking_models(0.05, 0.08, 5.0, 5.0, 0.02)), strict=True):
+        np.testing.assert_array_equal(a, b)
+    fraction = r"must be a fraction in \(0, 1\)"
+    for kw, message in (({"overshoot": 1.0}, "^overshoot " + fraction),
+                        ({"overshoot": 0.0}, "^overshoot " + fraction),
+                        ({"settling_time": 0.0}, "^settling_time must be positive seconds"),
+                        ({"zero_factor": 0.0}, "^zero_factor must be a positive number up to 1e6"),
+                        ({"zero_factor": 1.0000005e6}, "^zero_factor must be a positive number"),
+                        ({"pole_factor": 1.0}, "^pole_factor must be > 1"),
+                        ({"pole_factor": 1.0000005e6}, "^pole_factor must be > 1"),
+                        ({"band": 0.0}, "^band " + fraction), ({"band": 1.0}, "^band " + fraction)):
+        with pytest.raises(ValueError, match=message):
+            specs.tracking_model_parameters(**kw)
+    for kw in ({"zero_factor": 1e6}, {"pole_factor": 1e6}):  # the ends of the ranges
+        assert specs.tracking_model_parameters(**kw)["zeta"] > 0
+    with pytest.raises(ValueError, match=r"^overshoot 0\.05 cannot be reached by Tu with zero_factor 0\.5"):
+        specs.tracking_model_parameters(zero_factor=0.5)
+
+
+def test_holds_is_judged_per_frequency_at_the_limit():
+    """holds: per frequency, the worst member against the limit, equality allowed up to a
+    relative 1e-12, frequencies without a spec count as met; P and G reach the closed loop.
+    Fails on the worst member taken over all frequencies, a strict inequality, a tolerance
+    of the wrong sign or size, a mask that judges only the inactive frequencies, and a P
+    or G not passed on."""
+    w = np.array([1.0, 2.0])
+    L = np.array([[1.0, 3.0, 2.0], [0.5, 0.25, 1.0]])  # |L/(1+L)| max: 0.75, 0.5
+    edge = specs.RobustStability(specs.Limit.table(w, [0.75, 0.5]))
+    np.testing.assert_array_equal(edge.holds(w, L), [True, True])
+    near = specs.RobustStability(specs.Limit.table(w, [0.75 / (1 + 5e-13), 0.5 * (1 - 1e-11)]))
+    np.testing.assert_array_equal(near.holds(w, L), [True, False])
+    mixed = specs.RobustStability(specs.Limit.table(w, [0.7, 0.6]))
+    np.testing.assert_array_equal(mixed.holds(w, L), [False, True])
+    blank = specs.RobustStability(specs.Limit.table(w, [np.nan, 0.4]))
+    np.testing.assert_array_equal(blank.holds(w, L), [True, False])
+    P = np.array([[2.0, 1.0, 1.0], [1.0, 1.0, 1.0]])
+    inp = specs.InputDisturbance(specs.Limit.table(w, [1.0, 0.8]))
+    # |P/(1+L)|: 1, 0.25, 1/3 and 2/3, 0.8, 0.5
+    np.testing.assert_array_equal(inp.holds(w, L, P), [True, True])
+    np.testing.assert_array_equal(specs.InputDisturbance(0.9).holds(w, L, P), [False, True])
+    G = np.array([3.0, 1.0])
+    # |G/(1+L)|: 1.5, 0.75, 1 and 2/3, 0.8, 0.5
+    np.testing.assert_array_equal(specs.ControlEffort(1.2).holds(w, L, G=G), [False, True])
+    np.testing.assert_array_equal(specs.ControlEffort(1.5).holds(w, L, G=G), [True, True])
+
+
+def test_control_effort_broadcasts_the_controller_over_the_family():
+    """G has one value per frequency; L one row per frequency and one column per member: G
+    must be spread over the members (G[:, None]), including when the numbers of frequencies
+    and members differ, and left as is for one loop per frequency."""
+    L = np.array([[1.0, 2.0, 3.0], [0.5, 1.5, 2.5]])
+    G = np.array([4.0, 2.0])
+    ce = specs.ControlEffort(1.0)
+    np.testing.assert_allclose(ce.closed_loop(L, G=G), G[:, None] / (1 + L))
+    np.testing.assert_allclose(ce.closed_loop(L[:, 0], G=G), G / (1 + L[:, 0]))
+
+
+def test_tracking_spread_over_the_last_axis_and_holds_mask():
+    """The spread is taken over the family (last) axis for any leading shape, and frequencies
+    outside spec.omega count as met whatever the loops. Fails on the spread taken over all
+    axes or the wrong one, and on an inverted activity mask."""
+    L = np.array([[[1.0, 4.0], [2.0, 3.0], [0.5, 9.0]], [[1.0, 1.0], [2.0, 8.0], [5.0, 6.0]]])
+    T = np.abs(L / (1 + L))
+    t = specs.Tracking(2.0)
+    np.testing.assert_allclose(t.evaluate(L), T.max(-1) / T.min(-1))
+    L2 = L[0]
+    sub = specs.Tracking(1.1, omega=[2.0])
+    assert T[0, 1].max() / T[0, 1].min() > 1.1  # the one judged frequency fails
+    np.testing.assert_array_equal(sub.holds([1.0, 2.0, 3.0], L2), [True, False, True])
+    np.testing.assert_array_equal(specs.Tracking(1.1).holds([1.0, 2.0, 3.0], L2),
+                                  (T[0].max(-1) / T[0].min(-1)) <= 1.1)
+    # at the limit, up to a relative 1e-12: a spread a hair above lambda still holds
+    spread = T[0, 0].max() / T[0, 0].min()
+    assert specs.Tracking(spread / (1 + 5e-13)).holds([1.0], L2[:1])[0]
+    assert not specs.Tracking(spread / (1 + 1e-11)).holds([1.0], L2[:1])[0]
+
+
+def test_tracking_from_models_keeps_its_models_and_checks_them():
+    """from_models keeps name, Tu and Tl; refuses anything but SISO transfer functions naming
+    which model is wrong; and a lower model that vanishes at a frequency is reported as such
+    (not as an infinite limit)."""
+    tu, tl = specs.tracking_models()
+    t = specs.Tracking.from_models(tu, tl, name="trk")
+    assert t.name == "trk" and t.upper is tu and t.lower is tl
+    d = t.describe()
+    assert d["name"] == "trk" and {"upper", "lower"} <= set(d)
+    with pytest.raises(TypeError, match="upper"):
+        specs.Tracking.from_models(2.0, tl)
+    with pytest.raises(TypeError, match="lower"):
+        specs.Tracking.from_models(tu, "Tl")
+    notch = control.tf([1.0, 0.0, 1.0], [1.0, 2.0, 1.0])  # zero at 1 rad/s
+    with pytest.raises(ValueError, match="lower tracking model is zero"):
+        specs.Tracking.from_models(tu, notch).limit([1.0])
+    assert specs.Tracking.from_models(tu, notch).limit([2.0])[0] > 0
+
+
+_L = np.array([[1.0, 2.0], [0.5, 0.3]])
+
+
+@pytest.mark.parametrize(("call", "error", "message"), [
+    (lambda: specs.Limit.table([2.0, 1.0], [0.1, 0.2]), ValueError, r"^limit table omega must be strictly increasing"),
+    (lambda: specs.Limit.table([1.0, 2.0], "ab"), TypeError, r"^values \(limit table\)"),
+    (lambda: specs.Limit.table([1.0, 2.0], [0.1, np.inf]), ValueError, r"^limit table values must be finite or NaN"),
+    (lambda: specs.Limit.table([1.0, 2.0], [0.1, 0.2, 0.3]), ValueError, r"^limit table has 2 frequencies but 3 values"),
+    (lambda: specs.Limit.table([1.0, 2.0], []), ValueError, r"^limit table has 2 frequencies but 0 values"),
+    (lambda: specs.Limit.table([1.0, 2.0], [0.1, -0.2]), ValueError, r"^limit table values must be > 0 \(NaN marks"),
+    (lambda: specs.Limit.table([1.0, 2.0], [np.nan, np.nan]), ValueError, r"^limit table is blank at every frequency"),
+    (lambda: specs.Limit.transfer_function(5), TypeError, r"^tf \(transfer_function limit\) must be a SISO"),
+    (lambda: specs.Limit.transfer_function(control.tf([[[1.0]], [[1.0]]], [[[1.0, 1.0]], [[1.0, 2.0]]])),
+     TypeError, r"^tf \(transfer_function limit\) must be a SISO"),
+    (lambda: specs.RobustStability(1.2).closed_loop(np.array([-1.0 + 0j])), ValueError, r"^a loop sits exactly at the critical point -1 \(1 \+ L = 0\)"),
+    (lambda: specs.InputDisturbance(1.0).closed_loop(_L), ValueError, r"^InputDisturbance\.closed_loop needs the plant responses P"),
+    (lambda: specs.InputDisturbance(1.0).closed_loop(_L, "ab"), TypeError, r"^P\b"),
+    (lambda: specs.InputDisturbance(1.0).closed_loop("ab", _L), TypeError, r"^L\b"),
+    (lambda: specs.InputDisturbance(1.0).closed_loop(_L, np.ones((2, 3))), ValueError, r"^L, P must have matching shapes, got L \(2, 2\), P \(2, 3\)"),
+    (lambda: specs.ControlEffort(1.0).closed_loop(_L), ValueError, r"^ControlEffort\.closed_loop needs the controller response G"),
+    (lambda: specs.ControlEffort(1.0).closed_loop(_L, G="x"), TypeError, r"^G\b"),
+    (lambda: specs.ControlEffort(1.0).closed_loop("x", G=np.ones(2)), TypeError, r"^L\b"),
+    (lambda: specs.RobustStability(1.2).closed_loop("x"), TypeError, r"^L\b"),
+    (lambda: specs.Sensitivity(1.2).closed_loop("x"), TypeError, r"^L\b"),
+    (lambda: specs.Tracking(1.2).closed_loop("x"), TypeError, r"^L\b"),
+    (lambda: specs.RobustStability(1.2).holds([1.0, 2.0, 3.0], _L), ValueError, r"^L must have shape \(n_omega, n_members\)"),
+    (lambda: specs.InputDisturbance(1.0).holds([1.0, 2.0], _L, np.ones((2, 3))), ValueError, r"^P must have the shape of L"),
+    (lambda: specs.tracking_model_parameters(overshoot="a"), TypeError, r"^overshoot\b"),
+    (lambda: specs.tracking_model_parameters(overshoot=np.nan), ValueError, r"^overshoot must be a fraction in \(0, 1\)"),
+    (lambda: specs.tracking_model_parameters(settling_time="a"), TypeError, r"^settling_time\b"),
+    (lambda: specs.tracking_model_parameters(settling_time=np.nan), ValueError, r"^settling_time must be positive seconds"),
+    (lambda: specs.tracking_model_parameters(zero_factor="a"), TypeError, r"^zero_factor\b"),
+    (lambda: specs.tracking_model_parameters(zero_factor=np.inf), ValueError, r"^zero_factor must be a positive number"),
+    (lambda: specs.tracking_model_parameters(pole_factor="a"), TypeError, r"^pole_factor\b"),
+    (lambda: specs.tracking_model_parameters(pole_factor=np.nan), ValueError, r"^pole_factor must be > 1"),
+    (lambda: specs.tracking_model_parameters(band="a"), TypeError, r"^band\b"),
+    (lambda: specs.tracking_model_parameters(band=np.nan), ValueError, r"^band must be a fraction in \(0, 1\)"),
+])
+def test_bad_arguments_are_refused_naming_the_argument(call, error, message):
+    """Each refused input raises the documented error type with the argument named first
+    (the house rule), so a message that names another argument, or none, is caught."""
+    with pytest.raises(error, match=message):
+        call()
+
+
+def test_closed_loops_of_no_loops_and_mismatched_controller():
+    """An empty set of loops gives an empty closed loop (not an error), for every spec; a
+    controller response that does not match the loops is refused naming both."""
+    e = np.array([], complex)
+    for spec, kw in ((specs.RobustStability(1.2), {}), (specs.Sensitivity(1.2), {}),
+                     (specs.Tracking(1.2), {}), (specs.InputDisturbance(1.2), {"P": e}),
+                     (specs.ControlEffort(1.2), {"G": e})):
+        assert spec.closed_loop(e, **kw).shape == (0,)
+    for G in (np.ones(3), np.ones((3, 2))):
+        with pytest.raises(ValueError, match=r"^L, G must have matching shapes"):
+            specs.ControlEffort(1.2).closed_loop(np.ones((2, 3)), G=G)
+
+
+def test_the_base_spec_is_abstract():
+    """Spec itself has no closed loop: using it directly is a TypeError naming the class."""
+    with pytest.raises(TypeError, match=r"^Spec is abstract; use a concrete spec class"):
+        specs.Spec(1.0).closed_loop(np.ones(2))
+
+
+def test_single_entry_tables_descriptions_and_spec_frequencies():
+    """A one-frequency table gives its value at that frequency; a transfer-function limit
+    describes its numerator and denominator; a spec restricted to frequencies describes
+    them and matches them to 1e-9 relative (not numpy's default 1e-5)."""
+    one = specs.Limit.table([2.0], [0.3])
+    np.testing.assert_allclose(one([2.0]), [0.3])
+    tf = specs.Limit.transfer_function(control.tf([2.0, 1.0], [1.0, 3.0]))
+    assert tf.describe() == {"num": [2.0, 1.0], "den": [1.0, 3.0]}
+    s = specs.Sensitivity(0.5, omega=[1.0, 10.0])
+    d = s.describe()
+    assert d["kind"] == "sensitivity" and d["omega"] == [1.0, 10.0] and d["limit"] == 0.5
+    np.testing.assert_array_equal(s.active([1.0, 10.0 * (1 + 1e-7), 10.0 * (1 + 1e-12)]),
+                                  [True, False, True])

@@ -73,3 +73,22 @@ def test_find_notebooks_companion_letter(tmp_path):
         "04b-mimo.ipynb", "05-e.ipynb"]
     with pytest.raises(ValueError, match="--only 04c"):
         workbook.find_notebooks(tmp_path, ["04c"])
+
+
+def test_widget_ids_are_stable_across_runs(tmp_path):
+    """Re-running a notebook with live widgets gives the same bytes.
+
+    Catches: random widget model ids (UUIDs) left in the saved widget state and outputs, and a
+    renumbering that breaks the link between an output and its model.
+    """
+    book = make_notebook(tmp_path / "01-w.ipynb",
+                         "import ipywidgets as w\ns = w.IntSlider(3)\nb = w.VBox([s, w.Label('x')])\nb")
+    workbook.execute_notebook(book, timeout=60)
+    first = book.read_bytes()
+    workbook.execute_notebook(book, timeout=60)
+    assert book.read_bytes() == first
+    nb = nbformat.read(book, as_version=4)
+    state = nb.metadata["widgets"]["application/vnd.jupyter.widget-state+json"]["state"]
+    shown = nb.cells[0].outputs[0]["data"]["application/vnd.jupyter.widget-view+json"]["model_id"]
+    assert shown in state and state[shown]["model_name"] == "VBoxModel"
+    assert all(len(k) == 32 and int(k, 16) <= len(state) for k in state)
