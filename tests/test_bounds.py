@@ -853,3 +853,243 @@ def test_chain_reduce_joins_only_overlapping_neighbours():
     mlo, mhi = bd._merge(clo, chi)
     np.testing.assert_array_equal(mlo[0], [0.0, 5.0])
     np.testing.assert_array_equal(mhi[0], [2.0, 6.0])
+
+
+def test_phase_grid_default_step_and_refused_steps_name_the_argument():
+    """The default grid is 1° (a default of 2° halves the resolution of every bound); a
+    zero, negative, infinite or too fine step is refused naming ``step`` and the unit; the
+    finest allowed step, 1e-4°, is accepted (an off-by-equality check refuses it)."""
+    g = bd.phase_grid()
+    assert g.size == 360 and g[0] == -359.0 and g[-1] == 0.0
+    assert bd.phase_grid(1e-4).size == 3_600_000
+    for step, message in [(0.0, r"step must be positive"), (-1.0, r"step must be positive"),
+                          (np.inf, r"step must be positive"), (np.nan, r"step must be positive"),
+                          (1e-5, r"step must be at least 1e-4"), (7.0, r"step must divide 360")]:
+        with pytest.raises(ValueError, match=message):
+            bd.phase_grid(step)
+    with pytest.raises(TypeError, match=r"^step must be a real number \(degrees\)"):
+        bd.phase_grid("1")
+
+
+def test_quadratic_forbidden_cancellation_free_roots_and_degenerate_edges():
+    """Roots where one of them is 0 (C = 0) must survive: the naive ``-B - sign(B)·√D``
+    sign slip, or skipping the sign fix of the fast path, loses the root to 0/0 and drops
+    (or forbids) the whole interval. Linear (A = 0) and constant (A = B = 0) cases are
+    strict (``C = 0`` forbids nothing, ``0 < C < 1`` forbids nothing), roots below 1 are
+    kept, and integer coefficients work."""
+    def fb(A, B, C):
+        return [None if x is None else np.asarray(x, float) for x in bd._quadratic_forbidden(A, B, C)]
+
+    lo1, hi1, lo2, hi2 = fb([1.0], [-3.0], [0.0])  # g² - 6g < 0 on (0, 6)
+    np.testing.assert_allclose([lo1, hi1], [[0.0], [6.0]])
+    assert lo2 is None
+    lo1, hi1, _, _ = fb([1], [0], [-1])  # integers: g² - 1 < 0 on (0, 1)
+    np.testing.assert_allclose([lo1, hi1], [[0.0], [1.0]])
+    # mixed signs of A take the general path, one column per case
+    A = np.array([-1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    B = np.array([1.0, -0.35, 1.0, -1.0, 0.0, 0.0, 0.0])
+    C = np.array([0.0, 0.1, -1.0, 1.0, 0.0, 0.5, -1.0])
+    lo1, hi1, lo2, hi2 = fb(A, B, C)
+    nan, inf = np.nan, np.inf
+    # -g²+2g<0: g>2 | g²-0.7g+0.1<0: (0.2,0.5) | 2g-1<0: (0,0.5) | -2g+1<0: g>0.5
+    # | 0<0: never | 0.5<0: never | -1<0: always
+    np.testing.assert_allclose(lo1, [nan, 0.2, 0.0, nan, nan, nan, 0.0])
+    np.testing.assert_allclose(hi1, [nan, 0.5, 0.5, nan, nan, nan, inf])
+    np.testing.assert_allclose(lo2, [2.0, nan, nan, 0.5, nan, nan, nan])
+    np.testing.assert_allclose(hi2, [inf, nan, nan, inf, nan, nan, nan])
+
+
+def test_interval_reductions_have_exact_width_and_drop_zero_length_intervals():
+    """The fixed widths of ``_chain_reduce`` and ``_merge`` are the largest number of
+    intervals in a row (an off-by-one pads a NaN column, an empty row still gives width
+    1), zero-length intervals vanish, touching neighbours join in either order and each
+    row keeps its own intervals (a wrong rank mixes rows)."""
+    nan = np.nan
+    lo = np.array([[[0.0, 1.0, 5.0]], [[1.0, 0.0, 3.0]], [[2.0, nan, nan]]])
+    hi = np.array([[[1.0, 2.0, 6.0]], [[2.0, 1.0, 3.0]], [[4.0, nan, nan]]])
+    clo, chi = bd._chain_reduce(lo, hi)
+    assert clo.shape == chi.shape == (3, 1, 2)
+    np.testing.assert_array_equal(np.sort(clo[0, 0]), [0.0, 5.0])
+    np.testing.assert_array_equal(np.sort(chi[0, 0]), [2.0, 6.0])
+    np.testing.assert_array_equal(clo[1:, 0], [[0.0, nan], [2.0, nan]])
+    np.testing.assert_array_equal(chi[1:, 0], [[2.0, nan], [4.0, nan]])
+    e = np.full((2, 3), nan)
+    assert [x.shape for x in bd._chain_reduce(e, e)] == [(2, 1), (2, 1)]
+    one_lo, one_hi = np.array([[0.0, 3.0]]), np.array([[1.0, 3.0]])
+    for f in (bd._chain_reduce, bd._merge):
+        mlo, mhi = f(one_lo, one_hi)
+        np.testing.assert_array_equal(mlo, [[0.0]])
+        np.testing.assert_array_equal(mhi, [[1.0]])
+    assert [x.shape for x in bd._merge(e, e)] == [(2, 1), (2, 1)]
+
+
+def test_point_coefficients_compute_the_phase_sum_when_not_given():
+    """Without the shared ``cos(φ + θ_k)`` the coefficients are the same as with it (a
+    ``φ - θ_k`` slip mirrors the template)."""
+    _, tpl = _paper_like(5)
+    rel = tpl.relative
+    phi = np.radians(bd.phase_grid(30.0))
+    cpsi = np.cos(phi[None, :, None] + np.angle(rel)[:, None, :])
+    W = np.full(tpl.omega.size, 1.3)
+    args = (W, rel, np.abs(tpl.response), np.abs(tpl.nominal), phi)
+    for spec in (specs.RobustStability(1.3), specs.Sensitivity(1.3)):
+        for x, y in zip(bd._point_coefficients(spec, *args), bd._point_coefficients(spec, *args, cpsi),
+                        strict=True):
+            np.testing.assert_allclose(np.broadcast_to(x, np.shape(y)), y)
+
+
+def test_hull_vertices_of_degenerate_and_interior_point_sets():
+    """The hull drops an interior point; a repeated point never counts as a third
+    distinct point (it is degenerate); collinear points fall back to all points."""
+    sq = np.array([0.0, 1.0, 1 + 1j, 1j, 0.5 + 0.5j])
+    np.testing.assert_array_equal(bd._hull_vertices(sq), [0, 1, 2, 3])
+    np.testing.assert_array_equal(bd._hull_vertices(np.array([0.0, 0.0, 1 + 2j])), [0, 2])
+    np.testing.assert_array_equal(bd._hull_vertices(np.array([0.0, 1.0, 2.0, 2.0])), [0, 1, 2, 3])
+
+
+def test_tracking_hull_pairs_equal_all_pairs():
+    """Pairing only hull vertices (padded per frequency to the largest hull) gives the same
+    forbidden set as pairing every point with every point (a padding or indexing slip in
+    the hull bookkeeping loses or invents forbidden magnitudes)."""
+    rng = np.random.default_rng(3)
+    rel = np.exp(rng.normal(0, 0.3, (2, 9)) + 1j * rng.normal(0, 0.4, (2, 9)))
+    rel[:, 0] = 1.0
+    rel[1, 5:] = rel[1, 4]  # fewer distinct points at the second frequency
+    phi = np.radians(bd.phase_grid(10.0))
+    lam = np.array([1.6, 2.5])
+    fast = bd._tracking_intervals(lam, rel, phi)
+    full = bd._tracking_intervals(lam, rel, phi, hulls=[np.arange(9)] * 2)
+
+    def merged(out):
+        pieces = [(out[0], out[1])] + ([] if out[2] is None else [(out[2], out[3])])
+        return bd._merge(pieces)
+
+    (a_lo, a_hi), (b_lo, b_hi) = merged(fast), merged(full)
+    assert a_lo.shape == b_lo.shape
+    np.testing.assert_allclose(a_lo, b_lo, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(a_hi, b_hi, rtol=1e-9, atol=1e-12)
+
+
+def test_infeasible_needs_every_phase_of_one_frequency():
+    """A frequency is infeasible when every phase has a (-inf, inf) slot, whichever slot
+    (reducing over the wrong axis mixes phases and slots)."""
+    lo = np.full((2, 3, 2), np.nan)
+    hi = np.full_like(lo, np.nan)
+    lo[0, :, 0], hi[0, :, 0] = -np.inf, np.inf
+    lo[1, :2, 1], hi[1, :2, 1] = -np.inf, np.inf
+    lo[1, 2, 0], hi[1, 2, 0] = -np.inf, np.inf
+    lo[1, 0, 0], hi[1, 0, 0] = 0.0, 1.0
+    np.testing.assert_array_equal(bd._infeasible(lo, hi), [True, True])
+    lo[1, 2, 0] = 0.0
+    np.testing.assert_array_equal(bd._infeasible(lo, hi), [True, False])
+
+
+def test_compute_bounds_records_its_grid_method_and_meta():
+    """Integer phases become a float grid; the default method uses the outline (and its
+    point count); an everywhere-inactive spec gives a float all-NaN bound of width 1;
+    ``method="outline"`` without an outline and 2-D phases are refused; ``combine``'s
+    default name is ``"combined"``."""
+    plant, tpl = _paper_like(5)
+    spec = specs.RobustStability(1.2)
+    b = bd.compute_bounds(tpl, spec, phases=[-180, -90])
+    assert b.phases.dtype == float and b.method == "outline"
+    assert b.meta == {"spec": spec.describe(), "n_points": int(tpl.boundary.size)}
+    assert bd.combine(b).spec == "combined"
+    off = bd.compute_bounds(tpl, specs.Sensitivity(1.3, omega=[5.0]), phases=[-180, -90])
+    assert off.lo.shape == off.hi.shape == (4, 2, 1)
+    assert off.lo.dtype == off.hi.dtype == float and np.isnan(off.lo).all() and np.isnan(off.hi).all()
+    pts = templates(plant, tpl.omega, plant.random(6, seed=1))
+    with pytest.raises(ValueError, match=r"method='outline' needs .*boundary"):
+        bd.compute_bounds(pts, spec, method="outline")
+    for f in (bd.compute_bounds, bd.compute_all):
+        with pytest.raises(ValueError, match=r"^phases must be a 1-D array"):
+            f(tpl, spec if f is bd.compute_bounds else [spec], phases=[[-180.0]])
+    with pytest.raises(TypeError, match=r"^spec must be a qftlab\.specs\.Spec instance, got int"):
+        bd.compute_bounds(tpl, 3)
+    with pytest.raises(TypeError, match=r"^specs must be a list .*got generator"):
+        bd.compute_all(tpl, (s for s in [spec]))
+    with pytest.raises(TypeError, match=r"^specs must be a list .*got str"):
+        bd.compute_all(tpl, "ab")
+    with pytest.raises(ValueError, match=r"\bon_infeasible\b"):
+        bd.compute_bounds(tpl, spec, on_infeasible="x")
+    with pytest.raises(ValueError, match=r"\bmethod\b must be one of"):
+        bd.compute_bounds(tpl, spec, method="x")
+    with pytest.raises(ValueError, match=r"^phases contains non-finite .*give nominal-loop phases in degrees"):
+        bd.compute_bounds(tpl, spec, phases=[np.nan])
+    bad = specs.Tracking(0.5, name="impossible")
+    with pytest.warns(UserWarning, match="every magnitude is forbidden"):
+        bd.compute_bounds(tpl, bad, phases=[-180.0], on_infeasible="warn")
+
+
+def test_bound_computations_raise_no_floating_point_warnings():
+    """Roots at 0 gain (-inf dB), no real roots (NaN) and parallel tracking lines (0/0) are
+    expected on any plant; they must stay silent, not leak ``RuntimeWarning``s to users
+    (a dropped ``errstate`` guard)."""
+    import warnings
+
+    _, tpl = _paper_like(5)
+    ph = bd.phase_grid(30.0)
+    spec_list = [specs.RobustStability(1.2), specs.Sensitivity(0.5, name="s"),
+                 specs.Tracking(3.0, name="t"), specs.InputDisturbance(0.1, name="d")]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        out = bd.compute_all(tpl, spec_list, phases=ph, method="points")
+        bd.compute_all(tpl, spec_list, phases=ph)
+        bd.check_loop(out["combined"], np.full(tpl.omega.size, 10.0 * np.exp(-2.5j)))
+        rel = tpl.relative[:, :3].copy()
+        rel[:, 1] = rel[:, 0]  # a repeated point: parallel envelope lines
+        bd._tracking_intervals(np.full(tpl.omega.size, 2.0), rel, np.radians(ph),
+                               hulls=[np.arange(3)] * tpl.omega.size)
+        bd._quadratic_forbidden(np.array([1.0, 0.0, -1.0]), np.array([0.0, 0.0, 0.0]),
+                                np.array([1.0, 0.0, 1.0]))
+        bd._quadratic_forbidden(np.array([1.0, 1.0]), np.array([0.0, 1e200]),
+                                np.array([1.0, -1e200]))
+
+
+def test_summary_picks_the_requested_grid_phase_on_a_fine_grid():
+    """On a 1° grid ``top_at_-180`` is read at -180°, not a neighbour (an off-by-one in
+    the circular lookup)."""
+    s = _hand_bounds(bd.phase_grid()).summary(phases=(-180.0, -190.0))
+    assert s["top_at_-180"].iloc[0] == 5.0 and s["top_at_-190"].iloc[0] == 6.0
+
+
+def test_more_refused_arguments_name_the_argument_and_what_it_got():
+    """Type errors say what they got (a slip reports ``NoneType``); phases and magnitudes of
+    ``forbidden`` say what they must be; ``check_loop`` refuses templates at other design
+    frequencies of the same count; a loop near (not at) -1 is fine; a round trip through
+    a data frame keeps a boolean ``active``."""
+    b = _two_interval_bounds()
+    _, tpl = _paper_like(5)
+    spec = specs.RobustStability(1.2)
+    bb = bd.compute_bounds(tpl, spec, phases=bd.phase_grid(30.0))
+    plant2, _ = _paper_like(5)
+    tpl2 = templates(plant2, [0.7, 2.0, 10.0, 150.0], plant2.grid(5))
+    cases = [
+        (lambda: b.forbidden(0, "a", 0.0), TypeError, r"^phase_deg must be phases in degrees"),
+        (lambda: b.forbidden(0, 0.0, "a"), TypeError, r"^mag_db must be dB values"),
+        (lambda: bd.combine(b, 3), TypeError, r"^bounds\[1\] must be a qftlab\.bounds\.Bounds, got int"),
+        (lambda: bd.compute_all(tpl, [spec, 3]), TypeError, r"^specs\[1\] must be a qftlab\.specs\.Spec, got int"),
+        (lambda: bd.compute_all(tpl, []), ValueError, r"^specs must hold at least one qftlab\.specs\.Spec$"),
+        (lambda: bd.compute_bounds("x", spec), TypeError, r"^templates must be a qftlab\.templates\.TemplateSet, got str"),
+        (lambda: bd.check_loop("b", np.ones(2)), TypeError, r"^bounds must be .*, got str"),
+        (lambda: bd.check_loop(b, np.ones(2), templates="t"), TypeError, r"^templates must be .*got str"),
+        (lambda: bd.check_loop(bb, np.ones(4), templates=tpl2), ValueError, r"^templates must have the design frequencies"),
+    ]
+    for call, error, message in cases:
+        with pytest.raises(error, match=message):
+            call()
+    assert bd.check_loop(bb, np.full(4, -0.5 + 0j), templates=tpl)["omega"].size == 4
+    b2 = bd.Bounds.from_dataframe(b.to_dataframe(), b.omega, b.phases)
+    assert b2.active.dtype == bool
+
+
+def test_check_loop_names_the_frequency_whose_member_hits_minus_one():
+    """The critical-point error names the frequency where a member sits on -1, not an
+    earlier one where a member merely comes near it (a loose threshold in the lookup)."""
+    _, tpl = _paper_like(5)
+    b = bd.compute_bounds(tpl, specs.RobustStability(1.2), phases=bd.phase_grid(30.0))
+    L = np.full(tpl.omega.size, 0.01 + 0j)
+    L[0] = -0.5 / tpl.relative[0, 3]
+    L[2] = -1.0 / tpl.relative[2, 3]
+    with pytest.raises(ValueError, match=r"critical point -1 at omega=10 rad/s"):
+        bd.check_loop(b, L, templates=tpl)

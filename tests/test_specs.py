@@ -404,3 +404,166 @@ def test_single_entry_tables_descriptions_and_spec_frequencies():
     assert d["kind"] == "sensitivity" and d["omega"] == [1.0, 10.0] and d["limit"] == 0.5
     np.testing.assert_array_equal(s.active([1.0, 10.0 * (1 + 1e-7), 10.0 * (1 + 1e-12)]),
                                   [True, False, True])
+
+
+def test_limit_direct_construction_and_coerce_errors_name_the_fix():
+    """Limit(kind) checks the kind by name; a table without frequencies (only values) is
+    refused (an ``and`` for the ``or`` would let it through and fail later); coerce refuses
+    a list pointing to Limit.table; func/value errors name the argument."""
+    with pytest.raises(ValueError, match=r"^kind must be one of"):
+        specs.Limit("tabel", values=np.ones(2))
+    with pytest.raises(ValueError, match=r"^a 'table' limit needs values; build it with Limit\.constant, Limit\.table"):
+        specs.Limit("table", values=np.ones(2))
+    with pytest.raises(TypeError, match=r"^limit must be a number, Limit, control\.TransferFunction or callable; use Limit\.table\(omega, values\)"):
+        specs.Limit.coerce([1.0, 2.0])
+    with pytest.raises(TypeError, match=r"^func must be a callable func\(omega\), got int"):
+        specs.Limit.function(5)
+    with pytest.raises(TypeError, match=r"^value \(the constant limit\) must be a real number"):
+        specs.Limit.constant("x")
+    with pytest.raises(ValueError, match=r"^value \(the constant limit\) must be a positive finite"):
+        specs.Limit.constant(np.inf)
+
+
+def test_limit_coerce_unwraps_0d_arrays_and_wraps_callables():
+    """A 0-d array is a number (a constant limit), not refused or treated as a table; a
+    callable becomes a function limit evaluated with the frequencies."""
+    c = specs.Limit.coerce(np.array(1.5))
+    assert c.kind == "constant" and c.value == 1.5
+    f = specs.Limit.coerce(lambda w: 1.0 + w)
+    assert f.kind == "function"
+    np.testing.assert_allclose(f([1.0, 3.0]), [2.0, 4.0])
+
+
+def test_limit_table_edges_interpolation_and_range_message():
+    """A two-point table interpolates log-log between its ends (not the first value
+    everywhere); a frequency a rounding error past the last entry is that entry (a clip to
+    the wrong upper index fails there); below the first entry is refused, with the range."""
+    two = specs.Limit.table([1.0, 100.0], [1.0, 100.0])
+    np.testing.assert_allclose(two([10.0]), [10.0])
+    three = specs.Limit.table([1.0, 3.0, 10.0], [1.0, 2.0, 4.0])
+    np.testing.assert_allclose(three([10.0 * (1 + 1e-12), 1.0 * (1 - 1e-12)]), [4.0, 1.0])
+    with pytest.raises(ValueError, match=r"covers 1\.\.10 rad/s"):
+        three([0.5])
+
+
+def test_limit_function_output_is_checked_and_named():
+    """A limit function returning text or complex values, the wrong number of values, an
+    infinite value or a value in (0, 1) -- fine, only <= 0 is bad -- is handled naming the
+    function's output and the fix."""
+    w = [1.0, 2.0]
+    for bad in ("x", [1j, 2j]):
+        with pytest.raises(TypeError, match=r"^func \(the limit function's output\) must be positive magnitudes, one per frequency"):
+            specs.Limit.function(lambda om, bad=bad: bad)(w)
+    with pytest.raises(ValueError, match=r"^func \(the limit function\) returned shape \(3,\) for 2 frequencies; return one value per frequency"):
+        specs.Limit.function(lambda om: np.ones(3))(w)
+    with pytest.raises(ValueError, match=r"^limit is infinite at some frequency"):
+        specs.Limit.function(lambda om: np.array([1.0, np.inf]))(w)
+    np.testing.assert_allclose(specs.Limit.function(lambda om: 0.5 / om)(w), [0.5, 0.25])
+    with pytest.raises(ValueError, match=r"^limit must be > 0; it is -1 at 2 rad/s"):
+        specs.Limit.function(lambda om: np.array([0.5, -1.0]))(w)
+    out = specs.Limit.function(lambda om: 2)(w)  # a scalar broadcasts to float values
+    assert out.dtype == float and out.tolist() == [2.0, 2.0]
+
+
+def test_tracking_model_parameters_refuse_infinite_inputs_with_their_own_rule():
+    """An infinite overshoot, settling time, zero/pole factor or band is refused by the
+    rule for that input (stating the admissible range), not as a bare non-finite number."""
+    base = dict(overshoot=0.1, settling_time=1.0, zero_factor=2.0, pole_factor=5.0, band=0.02)
+    rules = {"overshoot": r"^overshoot must be a fraction in \(0, 1\)",
+             "settling_time": r"^settling_time must be positive seconds",
+             "zero_factor": r"^zero_factor must be a positive number up to 1e6",
+             "pole_factor": r"^pole_factor must be > 1",
+             "band": r"^band must be a fraction in \(0, 1\)"}
+    for key, rule in rules.items():
+        with pytest.raises(ValueError, match=rule):
+            specs.tracking_model_parameters(**{**base, key: np.inf})
+    with pytest.raises(TypeError, match=r"^settling_time must be a real number \(s\)"):
+        specs.tracking_model_parameters(**{**base, "settling_time": "1"})
+
+
+def test_spec_checks_its_omega_and_name_by_name():
+    """A spec's own frequencies and its name are checked under their names."""
+    with pytest.raises(ValueError, match=r"^spec omega\b"):
+        specs.RobustStability(1.2, omega=[-1.0])
+    with pytest.raises(TypeError, match=r"^name must be a string"):
+        specs.RobustStability(1.2, name=5)
+
+
+def test_holds_at_exactly_the_limit_and_loop_arguments_are_named():
+    """A closed loop exactly at its limit meets the spec (``<=``, not ``<``), for a plain
+    spec and for tracking's spread; holds() names L and P when they are not numbers."""
+    assert specs.RobustStability(0.5).holds([1.0], [[1.0 + 0j]]).tolist() == [True]
+    # |T| = 1/2 and 3/4: spread exactly 1.5
+    assert specs.Tracking(1.5).holds([1.0], [[1.0 + 0j, 3.0 + 0j]]).tolist() == [True]
+    with pytest.raises(TypeError, match=r"^L\b"):
+        specs.RobustStability(1.2).holds([1.0], "x")
+    with pytest.raises(TypeError, match=r"^P\b"):
+        specs.RobustStability(1.2).holds([1.0], [[1.0 + 0j]], P="x")
+
+
+def test_tracking_models_name_default_and_description():
+    """from_models names the bad model (upper or lower) and a bad name, defaults the name to
+    "tracking", and describes both models by numerator and denominator coefficients."""
+    tu = control.tf([1.0], [1.0, 1.0])
+    tl = control.tf([4.0], [1.0, 4.0, 4.0])
+    with pytest.raises(TypeError, match=r"^upper tracking model"):
+        specs.Tracking.from_models("x", tl)
+    with pytest.raises(TypeError, match=r"^lower tracking model"):
+        specs.Tracking.from_models(tu, "x")
+    with pytest.raises(TypeError, match=r"^name must be a string"):
+        specs.Tracking.from_models(tu, tl, name=5)
+    spec = specs.Tracking.from_models(tu, tl)
+    assert spec.name == "tracking"
+    d = spec.describe()
+    assert d["upper"] == {"num": [1.0], "den": [1.0, 1.0]}
+    assert d["lower"] == {"num": [4.0], "den": [1.0, 4.0, 4.0]}
+
+
+def test_limit_descriptions_keep_blanks_and_kinds():
+    """A table describes its frequencies and values with blanks as None (not every value
+    as None); a function limit is described as "function"."""
+    d = specs.Limit.table([1.0, 2.0], [3.0, np.nan]).describe()
+    assert d == {"omega": [1.0, 2.0], "values": [3.0, None]}
+    assert specs.Limit.function(lambda w: w).describe() == "function"
+
+
+def test_active_needs_a_listed_frequency_and_a_non_blank_limit():
+    """A spec with its own frequencies applies only where the limit is also not blank
+    (replacing the blank mask instead of and-ing it drops that); matching is relative, so a
+    tiny design frequency is not matched by a neighbour within an absolute tolerance."""
+    spec = specs.RobustStability(specs.Limit.table([1.0, 2.0], [1.5, np.nan]), omega=[1.0, 2.0])
+    assert spec.active([1.0, 2.0]).tolist() == [True, False]
+    tiny = specs.RobustStability(1.2, omega=[1e-9])
+    assert tiny.active([1e-9, 5e-9]).tolist() == [True, False]
+
+
+def test_tracking_models_refuse_simo_and_a_zero_lower_model():
+    """A one-input two-output model is not SISO (an ``and`` for an ``or`` lets it through);
+    a lower model with a zero on the imaginary axis at a design frequency is refused there."""
+    simo = control.tf([[[1.0]], [[1.0]]], [[[1.0, 1.0]], [[1.0, 2.0]]])
+    tl = control.tf([4.0], [1.0, 4.0, 4.0])
+    with pytest.raises(TypeError, match=r"^upper tracking model must be a SISO"):
+        specs.Tracking.from_models(simo, tl)
+    notch = control.tf([1.0, 0.0, 1.0], [1.0, 2.0, 1.0])  # zero at s = +-1j
+    spec = specs.Tracking.from_models(control.tf([1.0], [1.0, 1.0]), notch)
+    with pytest.raises(ValueError, match=r"^lower tracking model is zero at a design frequency"):
+        spec.limit([1.0])
+
+
+def test_tracking_model_parameters_overflow_and_slow_designs():
+    """A denormal settling time overflows the model frequencies and is refused naming the
+    fix; a slow design (100 s, frequencies below 1 rad/s) is fine."""
+    with pytest.raises(ValueError, match=r"^settling_time .*overflow; give a settling time of ordinary size"):
+        with np.errstate(over="ignore", divide="ignore"):
+            specs.tracking_model_parameters(settling_time=1e-320)
+    slow = specs.tracking_model_parameters(settling_time=100.0)
+    assert 0 < slow["omega_n_2nd"] < 1
+
+
+def test_unreachable_designs_name_the_fix():
+    """Errors for a loop on the critical point and an overshoot the zero makes unreachable
+    end by naming what to change."""
+    with pytest.raises(ValueError, match=r"move the controller or drop that plant sample$"):
+        specs.Sensitivity(2.0).evaluate(np.array([[-1.0 + 0j]]))
+    with pytest.raises(ValueError, match=r"give a larger zero_factor or another overshoot$"):
+        specs.tracking_model_parameters(overshoot=0.05, zero_factor=0.3)

@@ -334,3 +334,58 @@ def test_template_set_construction_errors_name_the_input():
             call()
     ok = TemplateSet.from_response([1.0], R, [1j], boundary=[0, 1, 2])
     np.testing.assert_array_equal(ok.boundary, [0, 1, 2])
+
+
+def test_wrap_phase_passes_nan_and_inf_through_as_nan():
+    """Masked (NaN) or infinite phases are carried through as NaN, not refused: a validator
+    that forbids non-finite phases (allow_nan/allow_inf dropped) breaks masked tables."""
+    with np.errstate(invalid="ignore"):
+        out = wrap_phase([np.nan, 10.0, np.inf, -np.inf])
+    assert np.isnan(out[0]) and np.isnan(out[2]) and np.isnan(out[3])
+    assert out[1] == pytest.approx(-350.0)
+
+
+def test_default_sampling_name_and_stored_arrays():
+    """Without samples, templates() uses an 11-point grid per parameter (121 samples for two
+    parameters) and keeps the plant's label; a TemplateSet stores its response and boundary
+    as arrays (complex, int) whatever sequences it was given, and its table's parameter
+    columns are floats."""
+    plant = ParametricPlant(lambda s, a, b: a / (s + b), {"a": (1.0, 2.0), "b": (1.0, 3.0)},
+                            name="arm")
+    tpl = templates(plant, [1.0])
+    assert tpl.n_samples == 121 and tpl.name == "arm"
+    t = TemplateSet([1.0], [[1.0 + 1j, 2.0 + 1j, 1.0 + 2j]], [1j], boundary=[0.0, 1.0, 2.0],
+                    params={"k": [1, 2, 3]}, name="")
+    assert isinstance(t.response, np.ndarray) and t.response.dtype == complex
+    assert isinstance(t.boundary, np.ndarray) and t.boundary.dtype.kind == "i"
+    assert t.name == ""  # an empty label is allowed, as for ParametricPlant
+    assert t.to_dataframe()["k"].dtype == float
+
+
+def test_two_distinct_points_keep_sample_order_with_duplicates():
+    """Three samples on two distinct Nichols points (a duplicate) are too few for a hull and
+    keep sample order; counting distinct coordinates (not distinct points) would send them
+    to the sorted fallback instead."""
+    a, b = np.exp(-1j * np.radians(80.0)), np.exp(-1j * np.radians(100.0))
+    dup = TemplateSet.from_response([1.0], np.array([[a, b, a]]), [a])
+    np.testing.assert_array_equal(dup.outline_indices(0), [0, 1, 2])
+
+
+def test_template_set_shape_order_and_boundary_checks():
+    """Decreasing frequencies, a 1-D response of the right length, a nominal of the wrong
+    shape, a non-finite boundary and a boundary index equal to the sample count (off by
+    one) are all refused, naming the input."""
+    R = np.ones((1, 3)) + 1j
+    cases = [
+        (lambda: TemplateSet.from_response([2.0, 1.0], np.ones((2, 3)) + 1j, [1j, 1j]), r"^omega .*increasing"),
+        (lambda: TemplateSet.from_response([1.0, 2.0], np.ones(2) + 1j, [1j, 1j]), r"^response must have shape"),
+        (lambda: TemplateSet.from_response([1.0], R, [1j, 1j]), r"^nominal must have shape"),
+        (lambda: TemplateSet.from_response([1.0], R, [1j], boundary=[0, np.nan, 2]), r"^boundary .*give sample indices"),
+        (lambda: TemplateSet.from_response([1.0], R, [1j], boundary=[0, 1, 3]), r"^boundary must index"),
+    ]
+    for call, message in cases:
+        with pytest.raises(ValueError, match=message):
+            call()
+    plant = ParametricPlant(lambda s, a: a / (s + 1.0), {"a": (1.0, 2.0)})
+    with pytest.raises(ValueError, match=r"^empty template: the parameter sampling"):
+        templates(plant, [1.0], plant.points({"a": []}))
