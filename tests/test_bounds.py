@@ -1093,3 +1093,42 @@ def test_check_loop_names_the_frequency_whose_member_hits_minus_one():
     L[2] = -1.0 / tpl.relative[2, 3]
     with pytest.raises(ValueError, match=r"critical point -1 at omega=10 rad/s"):
         bd.check_loop(b, L, templates=tpl)
+
+
+def test_critical_inside_matches_point_in_polygon():
+    """The critical-point intervals are exactly the gains for which -1/L0 lies inside the outline.
+
+    Checked against matplotlib's point-in-polygon test on star-shaped outlines at three
+    frequencies at once, whose lowest phases put some targets more than a turn above them.
+    Catches: the target phase wrapped modulo 361 instead of 360 (a 1-degree shift beyond one
+    turn), and the closing edge of each outline taken from the next frequency's outline
+    (``np.roll`` without ``axis``).
+    """
+    from matplotlib.path import Path
+
+    rng = np.random.default_rng(7)
+    n_w, n_e = 3, 9
+    ang = np.sort(rng.uniform(0.0, 2.0 * np.pi, (n_w, n_e)), axis=1)
+    rad = rng.uniform(0.5, 1.0, (n_w, n_e))
+    th = np.array([-270.0, -100.0, 20.0])[:, None] + 60.0 * rad * np.cos(ang)
+    mag = np.array([0.0, 10.0, -5.0])[:, None] + 15.0 * rad * np.sin(ang)
+    phases = bd.phase_grid(1.0)
+    lo, hi = bd._critical_inside(th, mag, phases)
+    gains = np.linspace(-40.0, 40.0, 321) + 1e-3  # off the polygon's vertices
+    checked = 0
+    for w in range(n_w):
+        outline = Path(np.column_stack([th[w], mag[w]]))
+        for j in range(phases.size):
+            turns = -180.0 - phases[j] + 360.0 * np.arange(-3, 4)
+            pts = np.column_stack([np.repeat(turns, gains.size), np.tile(-gains, turns.size)])
+            inside = outline.contains_points(pts).reshape(turns.size, gains.size).any(axis=0)
+            model = np.zeros_like(inside)
+            keep = ~np.isnan(lo[w, j])
+            for a, b in zip(lo[w, j][keep], hi[w, j][keep], strict=True):
+                model |= (gains > a) & (gains < b)
+            near_edge = np.zeros_like(inside)
+            for e in np.r_[lo[w, j][keep], hi[w, j][keep]]:
+                near_edge |= np.abs(gains - e) < 1e-6
+            assert np.array_equal(inside[~near_edge], model[~near_edge]), (w, phases[j])
+            checked += int(inside.any())
+    assert checked > 50  # the outlines really enclose the point at many phases
