@@ -53,6 +53,14 @@ def _check_2col(name, arr, n):
     return arr
 
 
+def _check_times(t) -> np.ndarray:
+    """Sample times in s as a strictly increasing 1-D float array of at least 2 times."""
+    t = V._as_array(t, "t", float, "times in s")
+    if t.ndim != 1 or t.size < 2 or np.any(np.diff(t) <= 0):
+        raise ValueError("t must be a strictly increasing 1-D array of at least 2 times")
+    return t
+
+
 @dataclass(frozen=True)
 class Trajectory:
     """A sampled joint trajectory.
@@ -74,9 +82,7 @@ class Trajectory:
     name: str
 
     def __post_init__(self):
-        t = V._as_array(self.t, "t", float, "times in s")
-        if t.ndim != 1 or t.size < 2 or np.any(np.diff(t) <= 0):
-            raise ValueError("t must be a strictly increasing 1-D array of at least 2 times")
+        t = _check_times(self.t)
         object.__setattr__(self, "t", t)
         for field in ("q", "qd", "qdd"):
             object.__setattr__(self, field, _check_2col(field, getattr(self, field), t.size))
@@ -117,9 +123,7 @@ class CartesianPath:
     name: str
 
     def __post_init__(self):
-        t = V._as_array(self.t, "t", float, "times in s")
-        if t.ndim != 1 or t.size < 2 or np.any(np.diff(t) <= 0):
-            raise ValueError("t must be a strictly increasing 1-D array of at least 2 times")
+        t = _check_times(self.t)
         object.__setattr__(self, "t", t)
         for field in ("p", "pd", "pdd"):
             object.__setattr__(self, field, _check_2col(field, getattr(self, field), t.size))
