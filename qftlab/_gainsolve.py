@@ -294,12 +294,20 @@ class GainSearch:
         return np.unique(np.linspace(0, m - 1, min(m, 16)).round().astype(int))
 
 
-def evolve(objective, box, seed, maxiter, popsize, x0=None):
+def evolve(objective, box, seed, maxiter, popsize, x0=None, strategy="rand1bin"):
     """Seeded differential evolution over ``box`` with a vectorised objective (the whole
     population is evaluated in one call), Sobol initial population (with ``x0`` in it when
     given), no polish; stops when the population's objective spread falls below 1e-5 of its
-    mean (log10 of the gain: 0.002 %)."""
+    mean (log10 of the gain: 0.002 %).
+
+    The default mutation is ``rand1bin`` (differences added to a random member), not scipy's
+    ``best1bin`` (added to the best member). On the textbook problem of
+    ``tests/test_textbook.py`` best1bin pulled the whole population into the first basin
+    its best member found: seed 2, or popsize 24 instead of 12, ended in a PID with kd 4.673
+    instead of 3.548 (a larger budget gave a worse design). rand1bin keeps the population
+    spread out and found kd 3.548 for every seed and budget tried.
+    """
     return optimize.differential_evolution(
         lambda X: objective(np.asarray(X).T), box, seed=seed, maxiter=maxiter, popsize=popsize,
         tol=1e-5, atol=0.0, polish=False, init="sobol", vectorized=True, updating="deferred",
-        x0=x0)
+        x0=x0, strategy=strategy)

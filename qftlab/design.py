@@ -854,7 +854,8 @@ def design_prefilter(family, controller, tu, tl, omega=None, p_range=None,
         for struct in [t for t in _prefilter_structures(max_order)
                        if t.poles + 2 * t.complex_poles == order]:
             box = struct.box(pr)
-            de = evolve(lambda X, t=struct: -margin(t, X), box, seed, 60, 15)
+            de = evolve(lambda X, t=struct: -margin(t, X), box, seed, 60, 15,
+                        strategy="best1bin")
             pol = optimize.minimize(lambda v, t=struct: -float(margin(t, v[None])[0]), de.x,
                                     method="Nelder-Mead", bounds=box,
                                     options={"xatol": 1e-7, "fatol": 1e-10, "maxiter": 600})
