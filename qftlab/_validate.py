@@ -27,6 +27,7 @@ __all__ = [
     "real",
     "real_array",
     "selection",
+    "significant_digits",
     "siso_transfer_function",
     "string",
 ]
@@ -126,6 +127,15 @@ def integer(value, name: str, *, minimum: int | None = None) -> int:
     if minimum is not None and out < minimum:
         raise ValueError(f"{name} must be >= {minimum}, got {out}")
     return out
+
+
+def significant_digits(value, name: str = "digits") -> int:
+    """A number of significant digits to print a float with: an integer from 1 to 17 (the
+    digits a float holds)."""
+    digits = integer(value, name, minimum=1)
+    if digits > 17:
+        raise ValueError(f"{name} must be at most 17 (a float's), got {digits}")
+    return digits
 
 
 def _as_array(value, name: str, dtype, what: str) -> np.ndarray:

@@ -270,9 +270,7 @@ class Prefilter:
     def text(self, digits: int = 4) -> str:
         """``"1 / ((s/p1 + 1) (s/p2 + 1))"`` with the poles (rad/s) to ``digits``
         significant digits (see :meth:`Rational.text`)."""
-        digits = V.integer(digits, "digits", minimum=1)
-        if digits > 17:
-            raise ValueError(f"digits must be at most 17 (a float's), got {digits}")
+        digits = V.significant_digits(digits, "digits")
         f = [f"(s/{p:.{digits}g} + 1)" for p in (self.p1, self.p2) if math.isfinite(p)]
         return "1 / " + (f[0] if len(f) == 1 else "(" + " ".join(f) + ")")
 
@@ -485,9 +483,7 @@ class Rational:
         -------
         str
         """
-        digits = V.integer(digits, "digits", minimum=1)
-        if digits > 17:
-            raise ValueError(f"digits must be at most 17 (a float's), got {digits}")
+        digits = V.significant_digits(digits, "digits")
 
         def g(x):
             return f"{x:.{digits}g}"
