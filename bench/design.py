@@ -29,8 +29,8 @@ import numpy as np
 from qftlab import bounds, design, mimo, specs
 from qftlab.arm import problem as arm
 from qftlab.arm import study
-from qftlab.controllers import FixedStructure, PIDStructure
 from qftlab.plant import ParametricPlant
+from qftlab.structures import FixedStructure, PIDStructure
 from qftlab.templates import templates
 
 W = np.array([0.1, 0.5, 1.0, 2.0, 10.0, 15.0, 100.0])

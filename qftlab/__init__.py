@@ -2,7 +2,8 @@
 
 The generic QFT engine serves any uncertain plant and any specifications: ``plant`` (the one
 uncertain-plant type, :class:`~qftlab.plant.ParametricPlant`), ``templates``, ``specs``,
-``bounds``, ``controllers``, ``mimo``, ``analysis``, ``design`` and ``design_check``. The
+``bounds``, ``controllers``, ``structures``, ``mimo``, ``analysis``, ``design`` and
+``design_check``. The
 paper's worked case, the two-link arm, is the subpackage ``qftlab.arm``; ``paper`` holds the
 published numbers. The faces sit on top: ``plotting`` draws, ``interactive`` is the loop
 shaper, ``app`` serves it; ``workbook`` executes the numbered notebooks. Imports point one

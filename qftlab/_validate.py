@@ -27,6 +27,7 @@ __all__ = [
     "real",
     "real_array",
     "selection",
+    "sequence",
     "significant_digits",
     "siso_transfer_function",
     "string",
@@ -127,6 +128,18 @@ def integer(value, name: str, *, minimum: int | None = None) -> int:
     if minimum is not None and out < minimum:
         raise ValueError(f"{name} must be >= {minimum}, got {out}")
     return out
+
+
+def sequence(value, name: str, what: str) -> list:
+    """The items of a sequence as a list (a string, bytes, a dict or ``None`` is not one);
+    ``what`` says what the items are, e.g. ``"numbers (rad/s)"``."""
+    if isinstance(value, (str, bytes, dict)) or value is None:
+        raise TypeError(f"{name} must be a sequence of {what}, got {type(value).__name__}")
+    try:
+        return list(value)
+    except TypeError:
+        raise TypeError(f"{name} must be a sequence of {what}, got "
+                        f"{type(value).__name__}") from None
 
 
 def significant_digits(value, name: str = "digits") -> int:

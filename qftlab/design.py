@@ -6,8 +6,8 @@ Like is compared with like: for a controller of relative degree ``r`` the gain m
 ``lim_{s→∞} s^r G(s)`` (``kd`` of an ideal PID, ``r = −1``; ``kp + kd/tau`` of a filtered
 PID, ``r = 0``; ``kc`` of ``kc (s + z)/((s + p1)(s + p2))``, ``r = 1``), and ``|G(jω)|`` is
 reported at a stated high frequency so that structures of different relative degree can be
-compared too. The structures are those of :mod:`qftlab.controllers`
-(:class:`~qftlab.controllers.PIDStructure`, :class:`~qftlab.controllers.FixedStructure`).
+compared too. The structures are those of :mod:`qftlab.structures`
+(:class:`~qftlab.structures.PIDStructure`, :class:`~qftlab.structures.FixedStructure`).
 
 The search is split in two. The *shape* (zero and pole frequencies, damping ratios, on a log
 scale) is searched globally by seeded differential evolution, a whole population per call.
@@ -71,14 +71,13 @@ from .bounds import compute_all
 from .controllers import (
     PID,
     FilteredPID,
-    FixedStructure,
     LagLead,
-    PIDStructure,
     Prefilter,
     Rational,
     as_controller,
 )
 from .plant import ParameterSamples, ParametricPlant, check_frequencies
+from .structures import FixedStructure, PIDStructure
 from .templates import TemplateSet, family_members
 from .templates import templates as make_templates
 from .verify import POLE_MARGIN, Verification, stability_limit, verify_design
@@ -582,7 +581,7 @@ def _structure_arg(structure, name: str = "structure"):
         V.choice(structure, name, ("pid", "pi", "pd"))
         return PIDStructure(structure)
     return V.instance(structure, FixedStructure, name,
-                      "a FixedStructure or PIDStructure (qftlab.controllers), or 'pid', "
+                      "a FixedStructure or PIDStructure (qftlab.structures), or 'pid', "
                       "'pi', 'pd'")
 
 
@@ -676,7 +675,7 @@ def optimal_pid(templates: TemplateSet, bounds, plant=None, *, structure="pid",
         For ``"pid"``: two real zeros (eq. 11; default, the paper's form), real or complex
         (eq. 9's general PID), or a complex pair.
     derivative_filter : None, "free" or float
-        As for :class:`~qftlab.controllers.PIDStructure`.
+        As for :class:`~qftlab.structures.PIDStructure`.
     samples : None
         Not used: the members are the templates' samples (kept so that old calls fail
         clearly when they pass other samples).

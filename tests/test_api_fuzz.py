@@ -49,6 +49,7 @@ from qftlab import (
     paper,
     plotting,
     specs,
+    structures,
     verify,
 )
 from qftlab import design_check as dcheck
@@ -494,18 +495,19 @@ ENTRIES: list[Entry] = [
                    "integrators": 1}),
     Entry("controllers.Rational.from_coefficients", controllers.Rational.from_coefficients,
           lambda: {"num": [1.0, 3.0], "den": [1.0, 5.0, 6.0], "tol": 1e-9}),
-    Entry("controllers.FixedStructure", controllers.FixedStructure,
+    # -- structures
+    Entry("structures.FixedStructure", structures.FixedStructure,
           lambda: {"zeros": 1, "poles": 2, "complex_zeros": 0, "complex_poles": 1,
                    "integrators": 0, "zeta_range": (0.1, 1.0), "lead_lag": None,
                    "name": "s"}),
-    Entry("controllers.FixedStructure.lead", controllers.FixedStructure.lead,
+    Entry("structures.FixedStructure.lead", structures.FixedStructure.lead,
           lambda: {"max_ratio": 100.0}),
-    Entry("controllers.FixedStructure.lag", controllers.FixedStructure.lag,
+    Entry("structures.FixedStructure.lag", structures.FixedStructure.lag,
           lambda: {"max_ratio": 100.0}),
-    Entry("controllers.FixedStructure.coefficients",
-          lambda **kw: controllers.FixedStructure(zeros=1, poles=2).coefficients(**kw),
+    Entry("structures.FixedStructure.coefficients",
+          lambda **kw: structures.FixedStructure(zeros=1, poles=2).coefficients(**kw),
           lambda: {"X": [[0.0, 1.0, 2.0]]}),
-    Entry("controllers.PIDStructure", controllers.PIDStructure,
+    Entry("structures.PIDStructure", structures.PIDStructure,
           lambda: {"kind": "pid", "zeros": "any", "derivative_filter": "free"}),
 ]
 
@@ -633,8 +635,8 @@ ENTRIES += [
     Entry("mimo.design_loops", mimo.design_loops,
           lambda: {"P": pm(), "spec_sets": {0: [specs.RobustStability(1.3)],
                                             1: [specs.RobustStability(1.3)]},
-                   "omega": W, "structures": {0: controllers.PIDStructure(kind="pd"),
-                                              1: controllers.PIDStructure(kind="pd")},
+                   "omega": W, "structures": {0: structures.PIDStructure(kind="pd"),
+                                              1: structures.PIDStructure(kind="pd")},
                    "method": "sequential", "order": (1, 0), "first_plant": "element",
                    "refine": 0, "maxiter": 3, "popsize": 4, "rounds": 1},
           aliases={**OMEGA, "spec_sets": ("spec",), "structures": ("structure",)},
@@ -656,7 +658,7 @@ ENTRIES += [
           aliases={"dense_omega": ("frequenc",)}, allowed=DESIGN),
     Entry("design.optimal_controller", design.optimal_controller,
           lambda: {"templates": tpl(), "bounds": ball(), "plant": plant(),
-                   "structure": controllers.FixedStructure(zeros=1, poles=1),
+                   "structure": structures.FixedStructure(zeros=1, poles=1),
                    "margin_db": 0.1, "stability_margin": 1.3, "omega_hf": 100.0,
                    "zero_range": (0.5, 10.0), "gain_range_db": (-60.0, 60.0),
                    "min_gain_reduction_db": None, "pole_margin": None, "dense_omega": W,
@@ -1054,7 +1056,7 @@ ENTRIES += [
 
 #: Modules whose whole ``__all__`` must be in the table (or exempt below, with the reason).
 MODULES = ["plant", "templates", "specs", "bounds", "io", "paper", "plotting.nichols",
-           "plotting.timeplots", "plotting.style", "controllers", "mimo", "design",
+           "plotting.timeplots", "plotting.style", "controllers", "structures", "mimo", "design",
            "design_check", "verify", "interactive", "analysis", "arm.robot", "arm.simulate", "arm.paths", "arm.identify",
            "arm.linearize", "arm.validation", "arm.nonlinear", "arm.laws"]
 EXEMPT = {
@@ -1100,8 +1102,8 @@ EXEMPT = {
     "verify.Verification": "a plain record returned by verify_design",
     "verify.POLE_MARGIN": "a constant",
     "verify.VERIFY_DENSITY": "a constant",
-    "controllers.ZETA_ANY": "a constant",
-    "controllers.ZETA_COMPLEX": "a constant",
+    "structures.ZETA_ANY": "a constant",
+    "structures.ZETA_COMPLEX": "a constant",
     "design.PrefilterDesign": "a plain record returned by design_prefilter",
     "design.StepChoice": "a plain record returned by choose_by_steps",
     "design_check.CHECK_COLUMNS": "a constant",

@@ -30,7 +30,7 @@ PACKAGE = REPO_ROOT / "qftlab"
 #: The generic engine: any plant, any specs (the modules, and the subpackage qftlab.mimo).
 ENGINE_MODULES = {"qftlab._validate", "qftlab._poly", "qftlab._plant_functions", "qftlab.io",
                   "qftlab.plant", "qftlab.templates", "qftlab.specs", "qftlab.bounds",
-                  "qftlab.controllers", "qftlab.analysis", "qftlab.design",
+                  "qftlab.controllers", "qftlab.structures", "qftlab.analysis", "qftlab.design",
                   "qftlab.design_check"}
 #: What the engine may not import (prefixes).
 ABOVE_ENGINE = ("qftlab.arm", "qftlab.plotting", "qftlab.interactive", "qftlab.app",

@@ -145,7 +145,8 @@ def test_structures_give_the_controllers_they_describe():
 
     Fails on kp and ki swapped in the conversion, or on a lead with its pole below the
     zero."""
-    from qftlab.controllers import FilteredPID, FixedStructure, PIDStructure
+    from qftlab.controllers import FilteredPID
+    from qftlab.structures import FixedStructure, PIDStructure
 
     w = np.logspace(-1, 3, 40)
     st = FixedStructure(zeros=1, poles=2, complex_poles=1)
@@ -174,7 +175,7 @@ def test_structures_give_the_controllers_they_describe():
 def test_root_excess_flags_real_roots_outside_the_range():
     """A zero pair of large damping has one root far above and one far below ω: the
     optimiser must see that (else a 'PID' with a tiny kd and a huge kp wins)."""
-    from qftlab.controllers import PIDStructure
+    from qftlab.structures import PIDStructure
 
     st = PIDStructure(zeros="any")
     X = np.log10([[1.0, 0.5], [1.0, 100.0]])
@@ -186,7 +187,8 @@ def test_root_excess_flags_real_roots_outside_the_range():
 
 
 def test_new_controllers_refuse_bad_input():
-    from qftlab.controllers import FilteredPID, FixedStructure, PIDStructure, Rational
+    from qftlab.controllers import FilteredPID, Rational
+    from qftlab.structures import FixedStructure, PIDStructure
 
     with pytest.raises(ValueError, match="kc"):
         Rational(0.0)

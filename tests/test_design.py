@@ -10,10 +10,10 @@ from qftlab._poly import routh_hurwitz
 from qftlab.controllers import (
     PID,
     LagLead,
-    PIDStructure,
     Prefilter,
 )
 from qftlab.plant import ParametricPlant
+from qftlab.structures import PIDStructure
 from qftlab.templates import templates
 
 MANUAL_POINTS = [(1, 1), (2.5, 1), (6, 1), (10, 1), (10, 1.5), (10, 3), (10, 6), (10, 10),

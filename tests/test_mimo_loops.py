@@ -8,8 +8,9 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from qftlab import design_check, mimo, paper, specs
-from qftlab.controllers import PID, PIDStructure, Prefilter
+from qftlab.controllers import PID, Prefilter
 from qftlab.mimo.time import step_responses
+from qftlab.structures import PIDStructure
 
 W = np.array([0.01, 0.7, 2.0, 10.0, 100.0, 1000.0, 1e4])
 

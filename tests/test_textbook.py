@@ -20,8 +20,9 @@ import numpy as np
 import pytest
 
 from qftlab import bounds, design, specs
-from qftlab.controllers import PID, FixedStructure, Rational
+from qftlab.controllers import PID, Rational
 from qftlab.plant import ParametricPlant
+from qftlab.structures import FixedStructure
 from qftlab.templates import templates
 
 W = np.array([0.1, 0.5, 1.0, 2.0, 10.0, 15.0, 100.0])

@@ -42,9 +42,10 @@ import pandas as pd
 from .. import __version__, specs
 from .. import io as qio
 from ..bounds import compute_all
-from ..controllers import PID, PIDStructure
+from ..controllers import PID
 from ..design import MARGIN_DB, PIDDesign, choose_by_steps
 from ..mimo import design_loops, equivalent_plant, loop_family, sequential_plant
+from ..structures import PIDStructure
 from ..templates import templates as make_templates
 from ..verify import verify_design
 from .problem import ArmProblem, arm_problem
