@@ -27,8 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
-from qftlab import design, paper
+from qftlab import paper
 from qftlab.arm import nonlinear, paths, robot, simulate
+from qftlab.controllers import Prefilter
 
 ROOT = Path(__file__).resolve().parents[1]
 BASELINE = "5b66bfa"  # the last commit with the adaptive LSODA closed loop
@@ -77,7 +78,7 @@ def main():
     published = paper.load()
     arm = robot.TwoLinkArm(**published.robot)
     G = dict(published.controllers)
-    F = {j: design.Prefilter(*published.prefilters[j]) for j in (1, 2)}
+    F = {j: Prefilter(*published.prefilters[j]) for j in (1, 2)}
     traj = paths.cartesian_to_joint(arm, paths.ellipse_path())
     new = median_time(lambda: simulate.closed_loop(arm, traj, G, F))
     print(f"one 6 s run, ROS4 (fixed 4 ms): {1e3 * new[0]:6.1f} ms wall, {1e3 * new[1]:6.1f} ms CPU")

@@ -22,6 +22,7 @@ __all__ = [
     "complex_array",
     "instance",
     "integer",
+    "interval",
     "is_real_number",
     "mapping",
     "real",
@@ -149,6 +150,22 @@ def significant_digits(value, name: str = "digits") -> int:
     if digits > 17:
         raise ValueError(f"{name} must be at most 17 (a float's), got {digits}")
     return digits
+
+
+def interval(value, name: str, *, positive: bool = False, unit: str = "") -> tuple[float, float]:
+    """A pair ``(lo, hi)`` (a list, tuple or 1-D array of two numbers), finite, ``lo < hi``
+    (and ``lo > 0`` if ``positive``), as two floats; ``unit`` is named in the messages, e.g.
+    ``" (rad/s)"``."""
+    if not isinstance(value, (list, tuple, np.ndarray)) or (isinstance(value, np.ndarray)
+                                                             and value.ndim == 0):
+        raise TypeError(f"{name} must be a pair (lo, hi){unit}, got {type(value).__name__}")
+    if len(value) != 2:
+        raise ValueError(f"{name} must be a pair (lo, hi){unit}, got {len(value)} values")
+    lo, hi = (real(v, name, unit=unit) for v in value)
+    if not (lo < hi and (lo > 0 or not positive)):
+        raise ValueError(f"{name} must be (lo, hi) with {'0 < ' if positive else ''}lo < hi"
+                         f"{unit}, got {tuple(value)!r}")
+    return lo, hi
 
 
 def _as_array(value, name: str, dtype, what: str) -> np.ndarray:

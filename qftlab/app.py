@@ -39,7 +39,7 @@ import control
 import numpy as np
 
 from . import _validate as V
-from . import design, mimo, paper, specs
+from . import design, document, mimo, paper, specs
 from . import io as qio
 from .arm import problem as arm_problem
 from .controllers import PID
@@ -229,7 +229,7 @@ def paper_problems(data_dir=None) -> tuple[dict, dict, dict]:
     not_loaded = {}
     if doc is not None and "loops" in doc:
         source = "design.json"
-        saved = design.read_design(doc)
+        saved = document.read_design(doc)
         for j, p in problems.items():
             ctrl = saved[j][0] if j in saved else None
             if type(ctrl) is PID and ctrl.kd > 0 and ctrl.ki > 0:

@@ -1,4 +1,4 @@
-"""Automatic loop shaping: the optimal controller of any structure, verified; the prefilter.
+"""Automatic loop shaping: the optimal controller of any structure, verified.
 
 **Optimal controller** (:func:`optimal_controller`; :func:`optimal_pid` is its PID case).
 Horowitz's optimum is the loop with the smallest high-frequency gain that meets every bound.
@@ -22,16 +22,13 @@ phase and by every member's closed-loop poles. A design that fails is never retu
 search grid is extended over the failing frequencies and the search runs again, or
 :class:`InfeasibleDesignError` names the spec, the frequency and the amount.
 
-**Prefilter** (:func:`design_prefilter`). With the loop fixed, ``|F T_k|`` must lie between
-``|Tl|`` and ``|Tu|`` for every member: at each frequency ``20 log|F|`` must lie in
-``[max_k(Tl_dB − T_k,dB), min_k(Tu_dB − T_k,dB)]``. Prefilters of unit DC gain are tried by
-increasing order — real poles and complex pairs, with or without one real zero — each
-maximising the worst margin to that band; the first order that reaches the required margin
-wins.
+:class:`PIDDesign` adds the PID views of a PID design and checks a PID that was not designed
+here (:meth:`PIDDesign.from_controller`); :func:`assess` is one row of a comparison of PIDs
+(gains, worst margin per spec, stability, dense ``|T|``).
 
-**The design document** (``data/design.json``): :func:`loop_record` and
-:func:`design_document` write it, one record per loop under ``"loops"``, and
-:func:`read_design` reads the controllers and prefilters back.
+What follows a design lives beside it: the prefilter in :mod:`qftlab.prefilter`, the choice
+among designs by their family's step responses in :mod:`qftlab.step_choice`, and the design
+document ``data/design.json`` in :mod:`qftlab.document`.
 
 Frequencies are in rad/s, magnitudes in dB, gains in the plant's units.
 """
@@ -41,7 +38,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -57,25 +53,10 @@ from ._gainsolve import (
     penetration_depth,
     rs_gain_intervals,
 )
-from ._poly import polyadd, polyval
-from .analysis import (
-    bounds_set,
-    family_response,
-    gain_margins,
-    robust_stability_peak,
-    stability_summary,
-    step_envelopes,
-    step_summary,
-)
+from ._poly import polyadd
+from .analysis import bounds_set, gain_margins, robust_stability_peak, stability_summary
 from .bounds import compute_all
-from .controllers import (
-    PID,
-    FilteredPID,
-    LagLead,
-    Prefilter,
-    Rational,
-    as_controller,
-)
+from .controllers import PID, FilteredPID, LagLead, as_controller
 from .plant import ParameterSamples, ParametricPlant, check_frequencies
 from .structures import FixedStructure, PIDStructure
 from .templates import TemplateSet, family_members
@@ -84,24 +65,14 @@ from .verify import POLE_MARGIN, Verification, stability_limit, verify_design
 
 __all__ = [
     "MARGIN_DB",
-    "MAX_PREFILTER_ORDER",
     "Design",
     "InfeasibleDesignError",
     "PIDDesign",
-    "PrefilterDesign",
-    "StepChoice",
-    "choose_by_steps",
     "assess",
-    "design_document",
-    "design_prefilter",
-    "loop_record",
     "optimal_controller",
     "optimal_pid",
-    "prefilter_margin",
-    "read_design",
 ]
 
-#: Members of the first search round (the outline thinned evenly to about this many).
 SEARCH_MEMBERS = 96
 #: Default gain margin (dB) kept to every bound and to the robust-stability circle of every
 #: member: the design lies strictly inside, so a denser grid than the search's does not find
@@ -111,20 +82,6 @@ MARGIN_DB = 0.1
 
 class InfeasibleDesignError(ValueError):
     """No controller of the requested structure meets the specifications."""
-
-
-def _range(value, name: str, positive: bool = False, unit: str = "") -> tuple[float, float]:
-    """``(lo, hi)``, finite, ``lo < hi`` (and ``lo > 0`` if ``positive``)."""
-    if not isinstance(value, (list, tuple, np.ndarray)) or (isinstance(value, np.ndarray)
-                                                             and value.ndim == 0):
-        raise TypeError(f"{name} must be a pair (lo, hi){unit}, got {type(value).__name__}")
-    if len(value) != 2:
-        raise ValueError(f"{name} must be a pair (lo, hi){unit}, got {len(value)} values")
-    lo, hi = (V.real(v, name, unit=unit) for v in value)
-    if not (lo < hi and (lo > 0 or not positive)):
-        raise ValueError(f"{name} must be (lo, hi) with {'0 < ' if positive else ''}lo < hi"
-                         f"{unit}, got {tuple(value)!r}")
-    return lo, hi
 
 
 # ---------------------------------------------------------------------- the optimiser
@@ -402,7 +359,7 @@ def optimal_controller(templates: TemplateSet, bounds, plant, structure, *,
     margin_db = V.real(margin_db, "margin_db", nonnegative=True, unit="(dB)")
     if margin_db > 60:
         raise ValueError(f"margin_db must be at most 60 dB, got {margin_db!r}")
-    gain_range_db = _range(gain_range_db, "gain_range_db", unit=" (dB)")
+    gain_range_db = V.interval(gain_range_db, "gain_range_db", unit=" (dB)")
     if gain_range_db[0] < -400 or gain_range_db[1] > 400:
         raise ValueError(f"gain_range_db must lie within ±400 dB, got {gain_range_db}")
     seed = V.integer(seed, "seed", minimum=0)
@@ -436,7 +393,7 @@ def optimal_controller(templates: TemplateSet, bounds, plant, structure, *,
     omega_hf = 10.0 * float(w.max()) if omega_hf is None else V.real(
         omega_hf, "omega_hf", positive=True, unit="(rad/s)")
     zr = ((float(w.min()) / 10.0, 100.0 * float(w.max())) if zero_range is None
-          else _range(zero_range, "zero_range", True, " (rad/s)"))
+          else V.interval(zero_range, "zero_range", positive=True, unit=" (rad/s)"))
     if zr[0] < 1e-9 or zr[1] > 1e9:
         origin = ("" if zero_range is not None else
                   " (the default, a tenth of the lowest to a hundred times the highest design "
@@ -701,444 +658,7 @@ def optimal_pid(templates: TemplateSet, bounds, plant=None, *, structure="pid",
     return PIDDesign(**{f: getattr(d, f) for f in d.__dataclass_fields__})
 
 
-# ---------------------------------------------------------------------- prefilter
-#: Highest prefilter order :func:`design_prefilter` tries by default.
-MAX_PREFILTER_ORDER = 3
-
-
-def _prefilter_structures(max_order: int):
-    """Prefilter structures by increasing order: real poles and complex pairs, without a
-    zero or, from order 2 on, with one real zero (a lead or lag inside the prefilter)."""
-    out = []
-    for n in range(1, max_order + 1):
-        for zeros in (0, 1) if n > 1 else (0,):
-            for c in range(0, n // 2 + 1):
-                out.append(FixedStructure(
-                    zeros=zeros, poles=n - 2 * c, complex_poles=c, zeta_range=(0.2, 1.0),
-                    name=f"order {n}: {n - 2 * c} real pole(s), {c} complex pair(s), "
-                         f"{zeros} zero(s)"))
-    return out
-
-
-@dataclass(frozen=True)
-class PrefilterDesign:
-    """Result of :func:`design_prefilter`.
-
-    Attributes
-    ----------
-    prefilter : Prefilter
-    worst_margin_db : float
-        Smallest distance (dB) of ``|F T_k|`` to ``|Tl|`` or ``|Tu|`` over members and grid.
-    worst_omega : float
-        Where it occurs (rad/s).
-    worst_side : str
-        ``"lower"``, ``"upper"`` or ``"both"`` (the two margins tie within 1e-4 dB).
-    omega : numpy.ndarray
-        The grid used (rad/s).
-    band_db : pandas.DataFrame
-        Per grid frequency: the allowed band of ``|F|`` (``f_lo_db``, ``f_hi_db``) and ``F_db``.
-    """
-
-    prefilter: Prefilter
-    worst_margin_db: float
-    worst_omega: float
-    worst_side: str
-    omega: np.ndarray = field(repr=False)
-    band_db: pd.DataFrame = field(repr=False)
-
-
-def _band(family, controller, tu, tl, omega, samples=None):
-    """The allowed band ``[f_lo, f_hi]`` (dB) of ``|F|`` per frequency."""
-    G = as_controller(controller).freqresp(omega)
-    V.siso_transfer_function(tu, "tu", "the upper tracking model")
-    V.siso_transfer_function(tl, "tl", "the lower tracking model")
-    L = G[:, None] * family_response(family, omega, samples)
-    T_db = 20 * np.log10(np.abs(L / (1 + L)))
-    tu_db = 20 * np.log10(np.abs(np.ravel(tu(1j * omega))))
-    tl_db = 20 * np.log10(np.abs(np.ravel(tl(1j * omega))))
-    return (tl_db[:, None] - T_db).max(axis=1), (tu_db[:, None] - T_db).min(axis=1)
-
-
-
-def design_prefilter(family, controller, tu, tl, omega=None, p_range=None,
-                     samples: ParameterSamples | None = None, *,
-                     max_order: int = MAX_PREFILTER_ORDER, margin_db: float = MARGIN_DB,
-                     seed: int = 0) -> PrefilterDesign:
-    """The lowest-order prefilter that keeps ``|Tl| <= |F T_k| <= |Tu|`` with margin.
-
-    Parameters
-    ----------
-    family : TemplateSet or ParametricPlant
-        Templates made by :func:`qftlab.templates.templates` (their plant and samples), or a
-        plant with ``samples``.
-    controller : Design or any controller
-        The loop's controller ``G`` (a :class:`Design` from :func:`optimal_controller`, of
-        any structure, or a controller object, transfer function or callable).
-    tu, tl : control.TransferFunction
-        Upper and lower tracking models.
-    omega : array_like, optional
-        Frequencies (rad/s) where the band must hold; default 50 per decade over the span of
-        the templates' design frequencies (a loop designed for tracking at only some of them
-        may not meet the spread elsewhere: pass the range the tracking spec covers).
-    p_range : (float, float), optional
-        Pole frequencies searched (rad/s); default ``(omega[0]/10, 10·omega[-1])``.
-    samples : ParameterSamples, optional
-        The members; default the templates' samples.
-    max_order : int
-        Highest order (number of poles) tried: real poles and complex pairs, from order 2 on
-        also with one real zero, unit gain at DC; orders are tried from 1 up and the first
-        that reaches ``margin_db`` wins (among its kinds, the largest margin over the
-        required one).
-    margin_db : float
-        Required margin (dB) to both edges of the band at every frequency where the band is at
-        least ``4·margin_db`` wide; where it is narrower the prefilter need only lie inside.
-    seed : int
-        Differential-evolution seed.
-
-    Returns
-    -------
-    PrefilterDesign
-        ``prefilter`` is a :class:`~qftlab.controllers.Prefilter` (one or two real poles) or a
-        :class:`~qftlab.controllers.Rational` with unit DC gain.
-
-    Raises
-    ------
-    InfeasibleDesignError
-        Where the family's spread of ``|T|`` exceeds ``|Tu|/|Tl|``, naming the frequency and
-        by how many dB the loop must move (no prefilter helps there), or when no prefilter up
-        to ``max_order`` reaches a non-negative margin (best margin and frequency given).
-    """
-    if isinstance(controller, Design):
-        controller = controller.controller
-    plant, smp = family_members(family, samples)
-    if omega is None:
-        w_t = getattr(family, "omega", None)
-        if w_t is None or np.min(w_t) == np.max(w_t):
-            raise ValueError("omega: give the frequencies (rad/s) where the band must hold "
-                             "(the family has no span of design frequencies to default to)")
-        lo, hi = float(np.min(w_t)), float(np.max(w_t))
-        w = np.logspace(math.log10(lo), math.log10(hi), int(50 * math.log10(hi / lo)) + 1)
-    else:
-        w = check_frequencies(omega)
-    if w.size < 2:
-        raise ValueError("omega must hold at least two positive frequencies (rad/s)")
-    max_order = V.integer(max_order, "max_order", minimum=1)
-    margin_db = V.real(margin_db, "margin_db", nonnegative=True, unit="(dB)")
-    seed = V.integer(seed, "seed", minimum=0)
-    pr = ((float(w[0]) / 10.0, 10.0 * float(w[-1])) if p_range is None
-          else _range(p_range, "p_range", True, " (rad/s)"))
-    f_lo, f_hi = _band(plant, controller, tu, tl, w, smp)
-    bad = f_lo > f_hi
-    if bad.any():
-        i = int(np.argmax(f_lo - f_hi))
-        raise InfeasibleDesignError(
-            f"tracking: the family's spread of |T| exceeds |Tu|/|Tl| by {f_lo[i] - f_hi[i]:.3g} "
-            f"dB at omega={w[i]:.4g} rad/s (and at {int(bad.sum())} of {w.size} frequencies "
-            "in all); no prefilter can fix it: the loop must reduce the spread there by that "
-            "much")
-    s = 1j * w
-
-    # the margin asked at each frequency: margin_db where the band is at least 4 margin_db
-    # wide; where it is narrower (Tu/Tl -> 1 at low frequency) only to lie inside it
-    target = np.where(f_hi - f_lo >= 4.0 * margin_db, margin_db, 0.0)
-
-    def margin(struct, X):
-        num, den = struct.coefficients(X)
-        F = (den[:, -1] / num[:, -1])[:, None] * polyval(num, s) / polyval(den, s)
-        F_db = 20 * np.log10(np.abs(F))
-        return (np.minimum(F_db - f_lo, f_hi - F_db) - target).min(axis=1)
-
-    best = None  # (margin, structure, x) of the best order tried so far
-    for order in range(1, max_order + 1):
-        for struct in [t for t in _prefilter_structures(max_order)
-                       if t.poles + 2 * t.complex_poles == order]:
-            box = struct.box(pr)
-            de = evolve(lambda X, t=struct: -margin(t, X), box, seed, 60, 15,
-                        strategy="best1bin")
-            pol = optimize.minimize(lambda v, t=struct: -float(margin(t, v[None])[0]), de.x,
-                                    method="Nelder-Mead", bounds=box,
-                                    options={"xatol": 1e-7, "fatol": 1e-10, "maxiter": 600})
-            x = np.asarray(pol.x if pol.fun < de.fun else de.x, float)
-            m = float(margin(struct, x[None])[0])
-            if best is None or m > best[0]:
-                best = (m, struct, x)
-        if best[0] >= 0:
-            break
-    m, struct, x = best
-    if m < 0:
-        num, den = struct.coefficients(x[None])
-        F_db = 20 * np.log10(np.abs((den[0, -1] / num[0, -1])
-                                    * polyval(num, s)[0] / polyval(den, s)[0]))
-        short = np.minimum(F_db - f_lo, f_hi - F_db) - target
-        i = int(np.argmin(short))
-        raise InfeasibleDesignError(
-            f"tracking: no prefilter up to order {max_order} keeps |F T| inside "
-            f"[|Tl|, |Tu|] with {margin_db:g} dB margin (inside it where it is narrower than "
-            f"{4 * margin_db:g} dB) on {w[0]:.3g}..{w[-1]:.3g} rad/s: the best falls {-m:.3g} dB "
-            "short at "
-            f"omega={w[i]:.4g} rad/s, where the band is {f_hi[i] - f_lo[i]:.3g} dB wide; the "
-            "loop must reduce the family's spread of |T| there (more loop gain) or the "
-            "tracking models must allow more")
-    num, den = struct.coefficients(x[None])
-    kc = float(den[0, -1] / num[0, -1])
-    pre = struct.controller(x, kc)
-    if not (pre.zeros or pre.complex_poles) and len(pre.poles) <= 2:
-        p = sorted(pre.poles)
-        pre = Prefilter(float(p[0]), float(p[1]) if len(p) > 1 else math.inf)
-    F_db = 20 * np.log10(np.abs(pre.freqresp(w)))
-    lower, upper = F_db - f_lo, f_hi - F_db
-    k = int(np.argmin(np.minimum(lower, upper)))
-    return PrefilterDesign(pre, float(min(lower[k], upper[k])), float(w[k]),
-                           _side(lower[k], upper[k]), w,
-                           pd.DataFrame({"omega": w, "f_lo_db": f_lo, "f_hi_db": f_hi,
-                                         "F_db": F_db}))
-
-
-# ---------------------------------------------------------------------- data/design.json
-@dataclass(frozen=True)
-class StepChoice:
-    """Result of :func:`choose_by_steps`.
-
-    Attributes
-    ----------
-    design : Design
-        The first candidate (smallest high-frequency gain) whose family steps meet the
-        time-domain spec.
-    prefilter : PrefilterDesign
-        Its prefilter.
-    steps : pandas.DataFrame
-        Its step envelopes (:func:`qftlab.analysis.step_envelopes`).
-    table : pandas.DataFrame
-        One row per candidate tried: ``high_frequency_gain``, ``overshoot``,
-        ``worst_after_settling``, ``met`` and ``reason`` (why it was not taken).
-    index : int
-        Position of :attr:`design` among the candidates (sorted by gain).
-    """
-
-    design: Design
-    prefilter: PrefilterDesign
-    steps: pd.DataFrame = field(repr=False)
-    table: pd.DataFrame = field(repr=False)
-    index: int
-
-
-def choose_by_steps(candidates, tu, tl, t, *, overshoot: float, settling_time: float,
-                    band: float = 0.02, prefilter_omega=None) -> StepChoice:
-    """The design of least high-frequency gain whose family meets a step-response spec.
-
-    A loop that meets its tracking bounds keeps the family's spread of ``|T|`` within
-    ``|Tu|/|Tl|`` in frequency; that the prefiltered steps then meet an overshoot and a
-    settling time is the premise of QFT's tracking models, not a consequence of the
-    bounds (phase is free inside the band). This function checks it: each candidate, from
-    the smallest gain up, gets its prefilter (:func:`design_prefilter`) and the step of
-    ``F L_k/(1 + L_k)`` of every member of its templates; the first that meets the spec
-    is returned.
-
-    Parameters
-    ----------
-    candidates : sequence of Design
-        Verified designs (each carrying its templates, e.g. the real- and complex-zero
-        optima in ``Design.info["alternative_designs"]`` of eq. 9's PID), ranked by
-        ``high_frequency_gain`` (by ``gain_at_omega_hf`` when their relative degrees
-        differ).
-    tu, tl : control.TransferFunction
-        Tracking models.
-    t : array_like
-        Uniform time grid from 0 (s) of the steps.
-    overshoot : float
-        Largest overshoot allowed (fraction of the step).
-    settling_time : float
-        From then on (s) every step must stay within ``band`` of 1.
-    band : float
-        Settling band (fraction).
-    prefilter_omega : array_like, optional
-        Frequencies (rad/s) of the prefilter's band (see :func:`design_prefilter`).
-
-    Returns
-    -------
-    StepChoice
-
-    Raises
-    ------
-    InfeasibleDesignError
-        No candidate meets the spec: the message gives each one's worst overshoot and
-        deviation after the settling time (or its prefilter's error).
-    """
-    if isinstance(candidates, Design) or not isinstance(candidates, (list, tuple)) \
-            or not candidates:
-        raise TypeError("candidates must be a non-empty list of Design (from "
-                        "optimal_controller)")
-    for k, d in enumerate(candidates):
-        V.instance(d, Design, f"candidates[{k}]", "a Design from optimal_controller")
-        if d.templates is None:
-            raise ValueError(f"candidates[{k}] carries no templates (a Design from "
-                             "optimal_controller does)")
-    overshoot = V.real(overshoot, "overshoot", nonnegative=True)
-    settling_time = V.real(settling_time, "settling_time", positive=True, unit="(s)")
-    band = V.real(band, "band", positive=True)
-    if len({d.relative_degree for d in candidates}) == 1:
-        key = [d.high_frequency_gain for d in candidates]
-    elif len({d.omega_hf for d in candidates}) == 1:
-        key = [d.gain_at_omega_hf for d in candidates]  # unlike degrees: |G| at omega_hf
-    else:
-        raise ValueError("candidates of different relative degree must share omega_hf (their "
-                         "|G(j omega_hf)| ranks them); pass omega_hf to optimal_controller")
-    order = sorted(range(len(candidates)), key=lambda k: key[k])
-    rows = []
-    for rank, k in enumerate(order):
-        d = candidates[k]
-        row = {"candidate": k, "structure": getattr(d.structure, "label", str(d.structure)),
-            "high_frequency_gain": d.high_frequency_gain, "overshoot": np.nan,
-            "worst_after_settling": np.nan, "met": False, "reason": ""}
-        try:
-            f = design_prefilter(d.templates, d, tu, tl, prefilter_omega)
-        except InfeasibleDesignError as exc:
-            rows.append({**row, "reason": f"prefilter: {exc}"})
-            continue
-        env = step_envelopes(d.templates, d.controller, f.prefilter, tu, tl, t)
-        summ = step_summary(env, settling_time, band)
-        met = summ["overshoot"] <= overshoot and summ["worst_after_settling"] <= band
-        reason = "" if met else "; ".join(
-            [f"overshoot {summ['overshoot']:.4g} > {overshoot:g}"] * (summ["overshoot"]
-                                                                     > overshoot)
-            + [f"|y - 1| {summ['worst_after_settling']:.4g} > {band:g} after "
-               f"{settling_time:g} s"] * (summ["worst_after_settling"] > band))
-        rows.append({**row, "overshoot": summ["overshoot"],
-                     "worst_after_settling": summ["worst_after_settling"], "met": met,
-                     "reason": reason})
-        if met:
-            return StepChoice(design=d, prefilter=f, steps=env, table=pd.DataFrame(rows),
-                              index=rank)
-    raise InfeasibleDesignError(
-        "no candidate meets the step spec: " + "; ".join(
-            f"gain {r['high_frequency_gain']:.4g}: {r['reason']}" for r in rows))
-
-
-def _json_margin(v: float):
-    return None if not np.isfinite(v) else round(float(v), 6)
-
-
-def _prefilter_record(prefilter) -> dict:
-    if isinstance(prefilter, Prefilter):
-        return {"prefilter_poles": [prefilter.p1,
-                                    None if math.isinf(prefilter.p2) else prefilter.p2]}
-    V.instance(prefilter, Rational, "prefilter", "a Prefilter or a Rational (unit DC gain)")
-    if not np.isclose(prefilter.dc_gain, 1.0, rtol=1e-9):
-        raise ValueError(f"prefilter must have unit gain at DC (F(0) = 1), got "
-                         f"{prefilter.dc_gain:.6g}")
-    return {"prefilter": {"num": prefilter.num.tolist(), "den": prefilter.den.tolist()}}
-
-
-def loop_record(controller, prefilter, margins: pd.DataFrame) -> dict:
-    """One loop's entry of ``data/design.json`` (see :func:`design_document`).
-
-    Parameters
-    ----------
-    controller : PID, FilteredPID or LagLead
-        The loop's controller (a LagLead must be the PID limit, ``a = inf``).
-    prefilter : Prefilter or Rational
-        Two real poles (``prefilter_poles``) or any prefilter of unit DC gain (written as
-        ``"prefilter": {"num": [...], "den": [...]}``, highest power first).
-    margins : pandas.DataFrame
-        ``omega`` and ``margin_db`` (to the combined bound) per design frequency, e.g.
-        :attr:`Design.margins`; ``inf`` (nothing forbidden at the loop's phase) is written
-        as ``null``.
-
-    Returns
-    -------
-    dict
-        ``kp, ki, kd`` (and ``tau`` for a filtered PID), ``K, T1, T2`` of eq. 11 when the
-        zeros are real (``null`` otherwise), the prefilter, ``high_frequency_gain`` and
-        ``margins_db`` per design frequency (JSON-ready: ``None`` for an infinite value).
-    """
-    V.instance(controller, (PID, LagLead, FilteredPID), "controller",
-               "a PID, FilteredPID or LagLead")
-    V.instance(margins, pd.DataFrame, "margins", "a DataFrame with omega and margin_db")
-    if not {"omega", "margin_db"} <= set(margins.columns):
-        raise ValueError(f"margins needs the columns omega and margin_db, has "
-                         f"{list(margins.columns)}")
-    if isinstance(controller, LagLead):
-        if not controller.is_pid:
-            raise ValueError("design.json holds PID controllers; give the a = inf limit")
-        controller = controller.pid_limit()
-    rec = {"kp": controller.kp, "ki": controller.ki, "kd": controller.kd}
-    if isinstance(controller, FilteredPID):
-        rec["tau"] = controller.tau
-        rec.update(K=None, T1=None, T2=None, high_frequency_gain=controller.high_frequency_gain)
-    else:
-        try:
-            ll = controller.as_lag_lead()
-            rec.update(K=ll.K, T1=ll.T1, T2=None if math.isinf(ll.T2) else ll.T2)
-        except ValueError:  # complex zeros: eq. 11 cannot write this PID
-            rec.update(K=None, T1=None, T2=None)
-        rec["high_frequency_gain"] = controller.kd
-    rec.update(_prefilter_record(prefilter))
-    rec["margins_db"] = {f"{w:g}": _json_margin(m)
-                         for w, m in zip(margins["omega"], margins["margin_db"], strict=True)}
-    return rec
-
-
-def design_document(loops: Mapping, family: str = "paper", **extra) -> dict:
-    """The ``data/design.json`` document: ``{"family", "loops": {"1": ..., "2": ...}, ...}``.
-
-    Parameters
-    ----------
-    loops : mapping loop -> dict
-        One :func:`loop_record` per loop; the keys (e.g. ``1`` and ``2``) are written as
-        strings.
-    family : str
-        Which family the design was made on (e.g. ``"paper"``).
-    **extra
-        Stored alongside (e.g. design and tracking frequencies, the specs, notes).
-    """
-    V.mapping(loops, "loops", "a mapping loop -> loop_record(...)")
-    V.string(family, "family")
-    return {"family": family, "loops": {str(j): rec for j, rec in loops.items()}, **extra}
-
-
-def read_design(doc: dict) -> dict:
-    """Controllers and prefilters back from a ``data/design.json`` document.
-
-    Parameters
-    ----------
-    doc : dict
-        A :func:`design_document` (e.g. ``qftlab.io.read_json("design.json")``).
-
-    Returns
-    -------
-    dict
-        Loop -> ``(controller, prefilter)``: a :class:`~qftlab.controllers.PID` (or
-        :class:`~qftlab.controllers.FilteredPID` when the record has ``tau``) and a
-        :class:`~qftlab.controllers.Prefilter` (``prefilter_poles``) or a
-        :class:`~qftlab.controllers.Rational` (``prefilter`` num/den). A loop named by an
-        integer (``"1"``) gets an ``int`` key.
-    """
-    if not isinstance(doc, dict) or "loops" not in doc:
-        keys = f"; it has {sorted(doc)}" if isinstance(doc, dict) else ""
-        raise ValueError(f"doc must be a design.json document with a 'loops' entry (as "
-                         f"design_document writes){keys}")
-    out = {}
-    V.mapping(doc["loops"], "doc['loops']")
-    for j, rec in doc["loops"].items():
-        key = int(j) if isinstance(j, str) and j.isdigit() else j
-        try:
-            if rec.get("tau") is not None:
-                ctrl = FilteredPID(rec["kp"], rec["ki"], rec["kd"], rec["tau"])
-            else:
-                ctrl = PID(rec["kp"], rec["ki"], rec["kd"])
-            if "prefilter" in rec:
-                pre = Rational.from_coefficients(rec["prefilter"]["num"],
-                                                 rec["prefilter"]["den"])
-            else:
-                p1, p2 = rec["prefilter_poles"]
-                pre = Prefilter(p1, math.inf if p2 is None else p2)
-            out[key] = (ctrl, pre)
-        except (AttributeError, KeyError, TypeError, ValueError) as exc:
-            raise ValueError(f"doc['loops'][{j!r}] is not a loop record (kp, ki, kd, and "
-                             f"prefilter_poles or prefilter num/den): {exc!r}") from None
-    return out
-
-
+# ---------------------------------------------------------------------- a comparison row
 def assess(controller, templates: TemplateSet, bounds, dense_omega,
            samples: ParameterSamples | None = None) -> dict:
     """One row of a design comparison: gains, worst margin per spec, stability, dense |T|.
@@ -1181,45 +701,3 @@ def assess(controller, templates: TemplateSet, bounds, dense_omega,
     out["max_pole_real"] = worst
     out["max_T"] = robust_stability_peak(plant, pid, dense_omega, samples=samples)
     return out
-
-
-def prefilter_margin(family, controller, prefilter, tu, tl, omega,
-                     samples: ParameterSamples | None = None) -> dict:
-    """Worst margin (dB) of ``|Tl| <= |F T_k| <= |Tu|`` over members on a grid (rad/s).
-
-    Parameters
-    ----------
-    family : TemplateSet or ParametricPlant
-        Templates made by :func:`qftlab.templates.templates` (their plant and samples), or a
-        plant with ``samples``.
-    controller, prefilter : PID, LagLead, Prefilter, SISO TransferFunction or callable f(s)
-        ``G`` and ``F``.
-    tu, tl : control.TransferFunction
-        Upper and lower tracking models.
-    omega : array_like
-        The grid, rad/s.
-    samples : ParameterSamples, optional
-        The members; default the templates' samples (``plant.grid(11)`` for a plant).
-
-    Returns
-    -------
-    dict
-        ``worst_margin_db`` (negative: a member leaves the band), ``worst_omega`` (rad/s)
-        and ``worst_side`` (``"lower"``, ``"upper"`` or ``"both"``).
-    """
-    w = check_frequencies(omega)
-    F_resp = as_controller(prefilter, "prefilter").freqresp(w)
-    f_lo, f_hi = _band(family, controller, tu, tl, w, samples)
-    F = 20 * np.log10(np.abs(F_resp))
-    lower, upper = F - f_lo, f_hi - F
-    k = int(np.argmin(np.minimum(lower, upper)))
-    return {"worst_margin_db": float(min(lower[k], upper[k])), "worst_omega": float(w[k]),
-            "worst_side": _side(lower[k], upper[k])}
-
-
-def _side(lower: float, upper: float) -> str:
-    """Which edge of the band is nearest; ``"both"`` when they tie within 1e-4 dB (the
-    optimum of :func:`design_prefilter` balances them)."""
-    if abs(lower - upper) < 1e-4:
-        return "both"
-    return "lower" if lower < upper else "upper"

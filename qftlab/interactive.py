@@ -66,8 +66,10 @@ from . import io as qio
 from . import plotting
 from .analysis import stability_summary
 from .controllers import PID, FilteredPID, LagLead, Prefilter
-from .design import InfeasibleDesignError, design_document, design_prefilter, loop_record
+from .design import InfeasibleDesignError
+from .document import design_document, loop_record
 from .plant import ParameterSamples, check_frequencies
+from .prefilter import design_prefilter
 from .specs import Spec
 from .templates import TemplateSet, family_members
 from .verify import verify_design, verify_grid

@@ -43,12 +43,15 @@ from qftlab import (
     bounds,
     controllers,
     design,
+    document,
     interactive,
     io,
     mimo,
     paper,
     plotting,
+    prefilter,
     specs,
+    step_choice,
     structures,
     verify,
 )
@@ -538,9 +541,9 @@ def _pid():
 
 
 def _doc():
-    rec = design.loop_record(_pid(), controllers.Prefilter(2.0, 20.0),
+    rec = document.loop_record(_pid(), controllers.Prefilter(2.0, 20.0),
                              pd.DataFrame({"omega": W, "margin_db": [1.0, 2.0, 3.0]}))
-    return design.design_document({1: rec})
+    return document.design_document({1: rec})
 
 
 DESIGN = (design.InfeasibleDesignError,)
@@ -677,18 +680,18 @@ ENTRIES += [
     Entry("verify.verify_grid", verify.verify_grid,
           lambda: {"omega_design": W, "crossover": 20.0}),
     Entry("verify.stability_limit", verify.stability_limit, lambda: {"bounds": ball()}),
-    Entry("design.design_prefilter", design.design_prefilter,
+    Entry("prefilter.design_prefilter", prefilter.design_prefilter,
           lambda: {"family": tpl(), "controller": _pid(), "tu": TU, "tl": TL,
                    "omega": [0.1, 0.3, 1.0], "p_range": (0.1, 100.0), "samples": None},
           aliases=OMEGA, allowed=DESIGN),
-    Entry("design.choose_by_steps", design.choose_by_steps,
+    Entry("step_choice.choose_by_steps", step_choice.choose_by_steps,
           lambda: {"candidates": [design.PIDDesign.from_controller(_pid(), tpl(), ball(),
                                                                    stability_margin=1.3)],
                    "tu": TU, "tl": TL, "t": np.linspace(0.0, 8.0, 81), "overshoot": 0.5,
                    "settling_time": 6.0, "band": 0.5, "prefilter_omega": [0.1, 0.3, 1.0]},
           aliases={"prefilter_omega": ("omega", "frequenc"), "tu": ("tracking",),
                    "tl": ("tracking",)}, allowed=DESIGN),
-    Entry("design.prefilter_margin", design.prefilter_margin,
+    Entry("prefilter.prefilter_margin", prefilter.prefilter_margin,
           lambda: {"family": tpl(), "controller": _pid(),
                    "prefilter": controllers.Prefilter(2.0, 20.0), "tu": TU, "tl": TL,
                    "omega": [0.1, 0.3, 1.0], "samples": None}, aliases=OMEGA),
@@ -703,12 +706,12 @@ ENTRIES += [
     Entry("design.assess", design.assess,
           lambda: {"controller": _pid(), "templates": tpl(), "bounds": ball(),
                    "dense_omega": W, "samples": None}, aliases={"dense_omega": ("frequenc",)}),
-    Entry("design.loop_record", design.loop_record,
+    Entry("document.loop_record", document.loop_record,
           lambda: {"controller": _pid(), "prefilter": controllers.Prefilter(2.0, 20.0),
                    "margins": pd.DataFrame({"omega": W, "margin_db": [1.0, np.inf, 3.0]})}),
-    Entry("design.design_document", design.design_document,
+    Entry("document.design_document", document.design_document,
           lambda: {"loops": {1: {"kp": 1.0}}, "family": "paper"}),
-    Entry("design.read_design", design.read_design, lambda: {"doc": _doc()}),
+    Entry("document.read_design", document.read_design, lambda: {"doc": _doc()}),
 ]
 
 # ---------------------------------------------------------------------- interactive, analysis
@@ -1057,7 +1060,7 @@ ENTRIES += [
 #: Modules whose whole ``__all__`` must be in the table (or exempt below, with the reason).
 MODULES = ["plant", "templates", "specs", "bounds", "io", "paper", "plotting.nichols",
            "plotting.timeplots", "plotting.style", "controllers", "structures", "mimo", "design",
-           "design_check", "verify", "interactive", "analysis", "arm.robot", "arm.simulate", "arm.paths", "arm.identify",
+           "prefilter", "step_choice", "document", "design_check", "verify", "interactive", "analysis", "arm.robot", "arm.simulate", "arm.paths", "arm.identify",
            "arm.linearize", "arm.validation", "arm.nonlinear", "arm.laws"]
 EXEMPT = {
     "specs.Spec": "abstract base; its methods are fuzzed through the concrete specs",
@@ -1097,15 +1100,15 @@ EXEMPT = {
                         "the table)",
     "design.Design": "a plain record returned by optimal_controller",
     "design.MARGIN_DB": "a constant",
-    "design.MAX_PREFILTER_ORDER": "a constant",
+    "prefilter.MAX_PREFILTER_ORDER": "a constant",
     "design.SEARCH_MEMBERS": "a constant",
     "verify.Verification": "a plain record returned by verify_design",
     "verify.POLE_MARGIN": "a constant",
     "verify.VERIFY_DENSITY": "a constant",
     "structures.ZETA_ANY": "a constant",
     "structures.ZETA_COMPLEX": "a constant",
-    "design.PrefilterDesign": "a plain record returned by design_prefilter",
-    "design.StepChoice": "a plain record returned by choose_by_steps",
+    "prefilter.PrefilterDesign": "a plain record returned by design_prefilter",
+    "step_choice.StepChoice": "a plain record returned by choose_by_steps",
     "design_check.CHECK_COLUMNS": "a constant",
     "design_check.MET_RTOL": "a constant",
     "controllers.Controller": "made by as_controller (in the table, with its tf method)",

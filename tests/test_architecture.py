@@ -31,6 +31,7 @@ PACKAGE = REPO_ROOT / "qftlab"
 ENGINE_MODULES = {"qftlab._validate", "qftlab._poly", "qftlab._plant_functions", "qftlab.io",
                   "qftlab.plant", "qftlab.templates", "qftlab.specs", "qftlab.bounds",
                   "qftlab.controllers", "qftlab.structures", "qftlab.analysis", "qftlab.design",
+                  "qftlab.prefilter", "qftlab.step_choice", "qftlab.document",
                   "qftlab.design_check"}
 #: What the engine may not import (prefixes).
 ABOVE_ENGINE = ("qftlab.arm", "qftlab.plotting", "qftlab.interactive", "qftlab.app",

@@ -12,7 +12,9 @@ from qftlab.controllers import (
     LagLead,
     Prefilter,
 )
+from qftlab.document import design_document, loop_record, read_design
 from qftlab.plant import ParametricPlant
+from qftlab.prefilter import design_prefilter
 from qftlab.structures import PIDStructure
 from qftlab.templates import templates
 
@@ -229,7 +231,7 @@ def test_design_prefilter_fits_the_band():
     tu = control.tf([1.0 / 20, 1.0], [1 / 10**2, 2 * 0.6 / 10, 1])
     tl = control.tf([1.0], np.polymul([1 / 3, 1], [1 / 6, 1]))
     w = np.logspace(-1, 1, 80)
-    res = design.design_prefilter(fam, pid, tu, tl, w)
+    res = design_prefilter(fam, pid, tu, tl, w)
     P = plant.freqresp(w, fam.samples)
     T = np.abs(pid.freqresp(w)[:, None] * P / (1 + pid.freqresp(w)[:, None] * P))
     FT = np.abs(res.prefilter.freqresp(w))[:, None] * T
@@ -241,7 +243,7 @@ def test_design_prefilter_fits_the_band():
     assert np.minimum(lo, hi).min() == pytest.approx(res.worst_margin_db, abs=1e-9)
     # a spread wider than Tu/Tl allows: no prefilter can help, and it says where
     with pytest.raises(design.InfeasibleDesignError, match="omega="):
-        design.design_prefilter(fam, PID(0.5, 0.0, 0.1), tu, tl, w)
+        design_prefilter(fam, PID(0.5, 0.0, 0.1), tu, tl, w)
 
 
 def test_step_envelopes_shapes():
@@ -332,12 +334,12 @@ def test_design_document_round_trip():
     import pandas as pd
 
     pid = PID(1.2e4, 3.0e3, 250.0)
-    rec = design.loop_record(pid, Prefilter(60.0, 200.0),
+    rec = loop_record(pid, Prefilter(60.0, 200.0),
                               pd.DataFrame({"omega": [1.0, 10.0], "margin_db": [1.5, np.inf]}))
-    doc = json.loads(json.dumps(design.design_document({1: rec}, design_frequencies=[1.0, 10.0])))
+    doc = json.loads(json.dumps(design_document({1: rec}, design_frequencies=[1.0, 10.0])))
     assert doc["loops"]["1"]["margins_db"] == {"1": 1.5, "10": None}
     assert doc["family"] == "paper" and doc["design_frequencies"] == [1.0, 10.0]
-    got_pid, got_pf = design.read_design(doc)[1]
+    got_pid, got_pf = read_design(doc)[1]
     assert got_pid.kp == pytest.approx(pid.kp) and got_pid.ki == pytest.approx(pid.ki)
     assert got_pid.kd == pytest.approx(pid.kd)
     assert got_pf == Prefilter(60.0, 200.0)

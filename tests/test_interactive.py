@@ -9,8 +9,9 @@ import control
 import numpy as np
 import pytest
 
-from qftlab import bounds, design, interactive, specs, verify
-from qftlab.controllers import PID, LagLead
+from qftlab import bounds, interactive, specs, verify
+from qftlab.controllers import PID, LagLead, Prefilter
+from qftlab.document import loop_record, read_design
 from qftlab.plant import ParametricPlant
 from qftlab.templates import templates
 
@@ -150,7 +151,7 @@ def test_complex_zeros_load_exactly_and_zeta_crosses_into_real_zeros(tmp_path):
     assert st["K"] is not None and all(x.imag == 0 for x in st["zeros"])
     assert st["zeros"][0].real * st["zeros"][1].real == pytest.approx(9.0)  # ωn² kept
     assert "K = " in sh.readout.value and "real zeros at" in sh.readout.value
-    rec = design.loop_record(COMPLEX, design.Prefilter(5.0, 9.0),
+    rec = loop_record(COMPLEX, Prefilter(5.0, 9.0),
                              sh.problem.state(COMPLEX)["margins"])
     assert rec["K"] is None
     assert interactive._start_of(COMPLEX, "optimum") == (COMPLEX, math.inf)
@@ -211,7 +212,7 @@ def test_save_writes_the_contract_and_keeps_the_mode(shaper, tmp_path):
     rec = doc["loops"]["1"]
     assert rec["specs"] == {"stability_margin": 1.2, "disturbance_scale": 1.0}
     assert set(rec["margins_db"]) == {f"{w:g}" for w in W}
-    pid, pf = design.read_design(doc)[1]
+    pid, pf = read_design(doc)[1]
     assert pid.kd == pytest.approx(shaper.state["kd"], rel=1e-12)
     assert pf.p1 > 0
     assert "saved design.json" in shaper.status.value

@@ -7,11 +7,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from qftlab import design, plotting
+from qftlab import plotting
 from qftlab.arm import nonlinear, paths
 from qftlab.arm.robot import TwoLinkArm
 from qftlab.arm.simulate import closed_loop, run_metrics
 from qftlab.controllers import PID, Prefilter
+from qftlab.document import read_design
 
 DESIGN = {1: (PID(1.8e4, 1.4e5, 290.0), Prefilter(60.0, 240.0)),
           2: (PID(1.5e4, 2.5e3, 210.0), Prefilter(50.0, 120.0))}
@@ -183,7 +184,7 @@ def test_bad_arguments_name_themselves():
 
 def test_a_design_json_with_filtered_pid_and_rational_prefilter_runs():
     """A design.json loop with ``tau`` (a filtered PID) and a ``prefilter`` num/den (complex
-    poles, unit DC gain), read back by design.read_design, runs in the nonlinear loop and
+    poles, unit DC gain), read back by read_design, runs in the nonlinear loop and
     tracks the 6 s ellipse: the error against r_f stays below 3e-3 rad and r_f starts on r. Fails if the loop
     accepts only today's (PID, two-pole Prefilter) pairs."""
     w, z = 80.0, 0.7
@@ -191,6 +192,6 @@ def test_a_design_json_with_filtered_pid_and_rational_prefilter_runs():
                            "prefilter": {"num": [w * w], "den": [1.0, 2 * z * w, w * w]}},
                      "2": {"kp": 1.5e4, "ki": 2.5e3, "kd": 210.0,
                            "prefilter_poles": [50.0, 120.0]}}}
-    f = nonlinear.nonlinear_run(design.read_design(doc), TwoLinkArm(), paths.ellipse_path())
+    f = nonlinear.nonlinear_run(read_design(doc), TwoLinkArm(), paths.ellipse_path())
     assert np.abs(f[["ef1", "ef2"]].to_numpy()).max() < 3e-3
     np.testing.assert_allclose(f[["rf1", "rf2"]].iloc[0], f[["r1", "r2"]].iloc[0], atol=1e-12)

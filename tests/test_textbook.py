@@ -22,6 +22,8 @@ import pytest
 from qftlab import bounds, design, specs
 from qftlab.controllers import PID, Rational
 from qftlab.plant import ParametricPlant
+from qftlab.prefilter import design_prefilter, prefilter_margin
+from qftlab.step_choice import choose_by_steps
 from qftlab.structures import FixedStructure
 from qftlab.templates import templates
 
@@ -122,8 +124,8 @@ def test_the_published_design_checked(problem):
     spread, lam = spread_check(G_PUBLISHED)
     assert (spread <= lam).all()
     # the published F with G: |F T| against the band at the tracking frequencies
-    res = design.prefilter_margin(tpl, G_PUBLISHED, F_PUBLISHED, TU, TL, W[:5])
-    wide = design.prefilter_margin(tpl, G_PUBLISHED, F_PUBLISHED, TU, TL,
+    res = prefilter_margin(tpl, G_PUBLISHED, F_PUBLISHED, TU, TL, W[:5])
+    wide = prefilter_margin(tpl, G_PUBLISHED, F_PUBLISHED, TU, TL,
                                    np.logspace(-2, 3, 251))
     print(f"published F: worst band margin {res['worst_margin_db']:.2e} dB at "
           f"{res['worst_omega']:g} rad/s ({res['worst_side']}) at the tracking frequencies; "
@@ -227,11 +229,11 @@ def test_prefilter_for_the_optimum_and_a_spread_too_large(problem, optima):
     d = optima["PID (any zeros)"]
     w_track = np.logspace(-1, 1, 101)  # where the tracking spec holds (0.1-10 rad/s)
     with pytest.raises(design.InfeasibleDesignError, match=r"short at omega=0\.1\d* rad/s"):
-        design.design_prefilter(tpl, d, TU, TL, w_track)
+        design_prefilter(tpl, d, TU, TL, w_track)
     c = d.controller
     f = 10 ** (6 / 20)
     lifted = PID(c.kp * f, c.ki * f, c.kd * f)
-    res = design.design_prefilter(tpl, lifted, TU, TL, w_track)
+    res = design_prefilter(tpl, lifted, TU, TL, w_track)
     band = res.band_db
     want = np.where(band.f_hi_db - band.f_lo_db >= 4 * design.MARGIN_DB, design.MARGIN_DB, 0.0)
     got = np.minimum(band.F_db - band.f_lo_db, band.f_hi_db - band.F_db)
@@ -244,12 +246,12 @@ def test_prefilter_for_the_optimum_and_a_spread_too_large(problem, optima):
     assert (FT >= np.abs(_response(TL, w))[:, None] * (1 - 1e-6)).all()
     weak = PID(c.kp / 10, c.ki / 10, c.kd / 10)
     with pytest.raises(design.InfeasibleDesignError, match=r"spread.*dB at omega="):
-        design.design_prefilter(tpl, weak, TU, TL, w_track)
+        design_prefilter(tpl, weak, TU, TL, w_track)
     # above 10 rad/s, where the tracking spec was not imposed, the optimum's own spread
     # exceeds Tu/Tl (about 2.4 dB near 21 rad/s): the default grid (the design frequencies'
     # span) finds it
     with pytest.raises(design.InfeasibleDesignError, match=r"spread .* at omega=2\d\."):
-        design.design_prefilter(tpl, d, TU, TL)
+        design_prefilter(tpl, d, TU, TL)
 
 
 def test_designs_are_reproducible(problem, optima):
@@ -288,7 +290,7 @@ def test_choose_by_steps_takes_the_least_gain_whose_steps_meet_the_spec(problem,
     assert all(v.verification.passed for v in raised.values())
     w_track = np.logspace(-1, 1, 101)
     t = np.linspace(0.0, 5.0, 1001)
-    choice = design.choose_by_steps([raised["complex"], raised["real"], d], TU, TL, t,
+    choice = choose_by_steps([raised["complex"], raised["real"], d], TU, TL, t,
                                     overshoot=0.05, settling_time=2.0,
                                     prefilter_omega=w_track)
     assert choice.design is raised["real"] and choice.index == 1
@@ -302,5 +304,5 @@ def test_choose_by_steps_takes_the_least_gain_whose_steps_meet_the_spec(problem,
             assert y.max() - 1.0 <= 0.05
             assert np.abs(y[t >= 2.0] - 1.0).max() <= 0.02
     with pytest.raises(design.InfeasibleDesignError, match="overshoot .* > 1e-05"):
-        design.choose_by_steps([raised["complex"], raised["real"]], TU, TL, t,
+        choose_by_steps([raised["complex"], raised["real"]], TU, TL, t,
                                overshoot=1e-5, settling_time=2.0, prefilter_omega=w_track)

@@ -1,6 +1,6 @@
 """The design on the nonlinear arm: runs along paths, model errors, Monte Carlo.
 
-A two-joint design (a controller and a prefilter per joint, e.g. :func:`qftlab.design.read_design`
+A two-joint design (a controller and a prefilter per joint, e.g. :func:`qftlab.document.read_design`
 of ``data/design.json``) is run in the nonlinear closed loop of
 :func:`qftlab.arm.simulate.closed_loop` along Cartesian paths, the reference always from the
 nominal arm and the loop closed around an arm with other parameters (:func:`nonlinear_run`,
@@ -28,8 +28,8 @@ import pandas as pd
 
 from .. import __version__, io, paper
 from .. import _validate as V
-from .. import design as qdesign
 from ..controllers import Prefilter
+from ..document import read_design
 from .paths import arbitrary_path, cartesian_to_joint, ellipse_path
 from .robot import TwoLinkArm
 from .simulate import DEFAULT_STEP, closed_loop, run_batch, run_metrics
@@ -82,7 +82,7 @@ def nonlinear_run(design, arm, path, gain_scale: float = 1.0, plant=None,
     Parameters
     ----------
     design : dict {1: (controller, prefilter), 2: (controller, prefilter)}
-        E.g. :func:`qftlab.design.read_design` of ``data/design.json``.
+        E.g. :func:`qftlab.document.read_design` of ``data/design.json``.
     arm : qftlab.arm.robot.TwoLinkArm
         The nominal arm (inverse kinematics of the reference).
     path : qftlab.arm.paths.CartesianPath
@@ -419,7 +419,7 @@ def campaign_designs() -> dict:
     published = paper.load()
     return {"paper": {j: (published.controllers[j], Prefilter(*published.prefilters[j]))
                       for j in (1, 2)},
-            "workbook": qdesign.read_design(io.read_json("design.json"))}
+            "workbook": read_design(io.read_json("design.json"))}
 
 
 def read_campaign():

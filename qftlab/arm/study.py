@@ -43,8 +43,9 @@ from .. import __version__, specs
 from .. import io as qio
 from ..bounds import compute_all
 from ..controllers import PID
-from ..design import MARGIN_DB, PIDDesign, choose_by_steps
+from ..design import MARGIN_DB, PIDDesign
 from ..mimo import design_loops, equivalent_plant, loop_family, sequential_plant
+from ..step_choice import choose_by_steps
 from ..structures import PIDStructure
 from ..templates import templates as make_templates
 from ..verify import verify_design
@@ -140,7 +141,7 @@ def design_study(problem: ArmProblem | None = None, variants=VARIANTS, seed: int
         One row per variant and loop: ``variant, loop`` (1, 2), ``kp, ki, kd``,
         ``zeros`` (real/complex), ``binding``, ``max_T`` of the design taken (the least
         ``kd`` whose family steps meet the paper's 5 % / 0.08 s with its prefilter,
-        :func:`qftlab.design.choose_by_steps`), ``optimum_kd``, ``optimum_zeros`` of the
+        :func:`qftlab.step_choice.choose_by_steps`), ``optimum_kd``, ``optimum_zeros`` of the
         optimiser's best (frequency-domain specs only), ``step_settling`` (worst ``|y − 1|``
         after 0.08 s) and ``step_overshoot`` of the design taken, ``seconds`` (the
         optimiser's), ``optimum_kp, optimum_ki``, ``design_omega`` (the design frequencies
@@ -191,7 +192,7 @@ def workbook_design(problem: ArmProblem, table: pd.DataFrame | None = None,
     design frequencies and those the verification added, the bounds of every spec, and
     verifies the PID there (:meth:`qftlab.design.PIDDesign.from_controller`, the 0.1 dB
     margin of the search asked for). The optimiser's best of each loop (when the step spec
-    took another) is verified the same way, and :func:`qftlab.design.choose_by_steps` fits
+    took another) is verified the same way, and :func:`qftlab.step_choice.choose_by_steps` fits
     the prefilters and checks the steps of both.
 
     Parameters

@@ -35,8 +35,9 @@ from .. import _validate as V
 from .._poly import polyadd, polymul
 from ..bounds import compute_all
 from ..controllers import as_controller
-from ..design import Design, choose_by_steps, optimal_controller
+from ..design import Design, optimal_controller
 from ..plant import ParameterSamples, ParametricPlant
+from ..step_choice import choose_by_steps
 from ..templates import templates as make_templates
 from ._shared import check_index
 from .plant_matrix import PlantMatrix
@@ -259,7 +260,7 @@ def design_loops(P: PlantMatrix, spec_sets: Mapping, omega, structures: Mapping,
     steps : mapping, optional
         A step-response spec that each loop's design must meet with its prefilter:
         ``{"tu", "tl", "t", "overshoot", "settling_time"}`` and optionally ``"band"`` and
-        ``"prefilter_omega"`` (:func:`qftlab.design.choose_by_steps`). The loop's design is
+        ``"prefilter_omega"`` (:func:`qftlab.step_choice.choose_by_steps`). The loop's design is
         then the least-gain one among the optimiser's alternatives (eq. 9's PID: the real-
         and the complex-zero optimum) whose steps meet it; the sequential method closes the
         first loop with that one.
@@ -281,7 +282,7 @@ def design_loops(P: PlantMatrix, spec_sets: Mapping, omega, structures: Mapping,
         loop -> ``{"design": Design, "plant": ParametricPlant, "templates": TemplateSet,
         "bounds": dict}``: the design and the family, templates and bounds it was verified
         on; with ``steps`` also ``"optimum"`` (the optimiser's result) and ``"choice"`` (the
-        :class:`~qftlab.design.StepChoice`, with the prefilter and the steps), and
+        :class:`~qftlab.step_choice.StepChoice`, with the prefilter and the steps), and
         ``"history"``: the controller of every pass, first to last.
     """
     _rational(P, "P")

@@ -12,7 +12,7 @@ import browser_env
 import pandas as pd
 import pytest
 
-from qftlab import app, design
+from qftlab import app, design, document
 from qftlab.controllers import PID, Prefilter
 from qftlab.interactive import check_for_save
 from qftlab.io import REPO_ROOT
@@ -77,7 +77,7 @@ def test_problems_read_design_json_or_recompute_the_optimum(tmp_path):
     assert extra["design_frequencies"] == committed["design_frequencies"]
     for j, p in problems.items():
         rec = committed["loops"][str(j)]
-        want = design.read_design(committed)[j][0]
+        want = document.read_design(committed)[j][0]
         assert p.start_design("optimum") == want
         assert (want.kp, want.ki, want.kd) == (rec["kp"], rec["ki"], rec["kd"])
         assert p.paper is not None
@@ -95,8 +95,8 @@ def _mimo_document(path, loops, n_random=8):
     keys the app does not read; ``loops``: loop -> PID."""
     w = [0.01, 0.7, 2.0, 10.0, 100.0, 200.0, 500.0, 1000.0, 10000.0]
     m = pd.DataFrame({"omega": w + [50.0], "margin_db": [0.5] * 10})
-    doc = design.design_document(
-        {j: design.loop_record(g, Prefilter(70.0, 120.0), m) for j, g in loops.items()},
+    doc = document.design_document(
+        {j: document.loop_record(g, Prefilter(70.0, 120.0), m) for j, g in loops.items()},
         family="paper", design_frequencies=w, tracking_frequencies=w, stability_margin=1.2,
         plants={"1": "q11", "2": "q22"}, method="non-sequential", margin_db=0.1,
         prefilter_omega_range=[0.01, 10000.0])
@@ -145,7 +145,7 @@ def test_a_mimo_design_with_complex_zeros_loads_exactly_and_its_keys_survive_a_s
                 "design_frequencies"):
         assert out[key] == doc[key], key
     assert out["relaxed"] is False
-    assert design.read_design(out)[1][0] == g
+    assert document.read_design(out)[1][0] == g
 
 
 def test_a_relaxed_document_keeps_the_workbook_specs():
@@ -239,7 +239,7 @@ def test_the_app_starts_both_joints_exactly_on_the_saved_optimum(tmp_path):
     doc = json.loads((tmp_path / "design.json").read_text())
     for j in (1, 2):
         rec = doc["loops"][str(j)]
-        want = design.read_design(doc)[j][0]
+        want = document.read_design(doc)[j][0]
         assert shaper.designs[j]["pid"] == want and shaper.designs[j]["pid_limit"]
         assert want.kd == rec["kd"]
     shaper.set_specs(1.3, 1.0)
