@@ -57,7 +57,17 @@ from qftlab import (
 )
 from qftlab import design_check as dcheck
 from qftlab import templates as tmod
-from qftlab.arm import identify, laws, linearize, nonlinear, paths, robot, simulate, validation
+from qftlab.arm import (
+    identify,
+    laws,
+    linearize,
+    nonlinear,
+    paths,
+    records,
+    robot,
+    simulate,
+    validation,
+)
 from qftlab.plant import (
     ParameterSamples,
     ParametricPlant,
@@ -462,15 +472,18 @@ ENTRIES: list[Entry] = [
           lambda: {"t": [0.0, 1.0, 2.0], "energy": [1.0, 1.0, 1.1]}),
     Entry("plotting.plot_mass_matrix_check", plotting.plot_mass_matrix_check,
           lambda: {"q2": [0.0, 1.0], "eigenvalues": [[0.1, 1.0], [0.2, 0.9]]}),
-    # -- identify (entry points of the record-level functions)
-    Entry("arm.identify.check_record", identify.check_record,
+    # -- records
+    Entry("arm.records.check_record", records.check_record,
           lambda: {"t": record()[0], "u": record()[1], "y": record()[2]},
           aliases={"t": ("length",), "u": ("length",), "y": ("length",)}),
-    Entry("arm.identify.finite_fourier", identify.finite_fourier,
+    Entry("arm.records.finite_fourier", records.finite_fourier,
           lambda: {"t": record()[0], "x": record()[1], "w": [1.0, 3.0]}, aliases={"x": ("t",)}),
-    Entry("arm.identify.default_frequencies", identify.default_frequencies,
+    Entry("arm.records.default_frequencies", records.default_frequencies,
           lambda: {"t": record()[0], "u": record()[1], "n": 20, "rel_level": 1e-3},
           aliases={"u": ("x",)}),
+    Entry("arm.records.check_band", records.check_band,
+          lambda: {"freqs": [1.0, 2.0, 3.0, 4.0]}),
+    # -- identify (entry points of the record-level functions)
     Entry("arm.identify.simulate_integrator_lag", identify.simulate_integrator_lag,
           lambda: {"t": record()[0], "u": record()[1], "a": 1.0, "b": 2.0, "y0": 0.0,
                    "yd0": 0.0}),
@@ -1060,7 +1073,7 @@ ENTRIES += [
 #: Modules whose whole ``__all__`` must be in the table (or exempt below, with the reason).
 MODULES = ["plant", "templates", "specs", "bounds", "io", "paper", "plotting.nichols",
            "plotting.timeplots", "plotting.style", "controllers", "structures", "mimo", "design",
-           "prefilter", "step_choice", "document", "design_check", "verify", "interactive", "analysis", "arm.robot", "arm.simulate", "arm.paths", "arm.identify",
+           "prefilter", "step_choice", "document", "design_check", "verify", "interactive", "analysis", "arm.robot", "arm.simulate", "arm.paths", "arm.records", "arm.identify",
            "arm.linearize", "arm.validation", "arm.nonlinear", "arm.laws"]
 EXEMPT = {
     "specs.Spec": "abstract base; its methods are fuzzed through the concrete specs",
@@ -1117,7 +1130,9 @@ EXEMPT = {
     "interactive.loop_shaper": "builds a LoopShaper (see above)",
     "interactive.POLE_MARGIN": "a constant",
     "interactive.SaveCheck": "a plain record returned by check_for_save",
-    "arm.identify.MIN_SAMPLES": "a constant",
+    "arm.records.MIN_SAMPLES": "a constant",
+    "arm.records.simpson_weights": "a quadrature kernel (n and h come from records checked by "
+                                   "its callers)",
     "arm.identify.ELEMENTS": "a constant",
     "arm.validation.POLE_MERGE_RTOL": "a constant",
 }

@@ -6,7 +6,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from qftlab.arm import identify as idf
-from qftlab.arm import linearize, validation
+from qftlab.arm import linearize, records, validation
 
 T = 6.0
 N = 6001
@@ -186,7 +186,7 @@ def test_finite_fourier_against_analytic():
     t = np.linspace(0.0, 3.0, 3000)  # even count exercises the 3/8 closing rule
     w = np.array([0.1, 1.0, 10.0])
     s = 1j * w
-    X = idf.finite_fourier(t, t, w)
+    X = records.finite_fourier(t, t, w)
     exact = (1.0 - np.exp(-s * 3.0) * (1.0 + 3.0 * s)) / s**2
     np.testing.assert_allclose(X, exact, rtol=1e-10)
 

@@ -27,6 +27,7 @@ import pytest
 from qftlab.arm import identify as idf
 from qftlab.arm import linearize as lin
 from qftlab.arm import paths
+from qftlab.arm.records import check_record, default_frequencies, finite_fourier
 from qftlab.arm.robot import TwoLinkArm
 
 ARM = TwoLinkArm()
@@ -48,7 +49,7 @@ def _refit(records, perturb=None):
     for name, (t, u, y) in records.items():
         if perturb is not None:
             u, y = perturb(u), perturb(y)
-        w = idf.default_frequencies(t, records[name][1])
+        w = default_frequencies(t, records[name][1])
         model = idf.fit_mimo_integrator_lag(t, u, y, freqs=w, start="rest")
         for element, i, j in (("P11", 0, 0), ("P12", 0, 1), ("P21", 1, 0), ("P22", 1, 1)):
             rows.append((name, element, model.a[i, j], model.b[i, j]))
@@ -99,9 +100,9 @@ def test_every_accepted_fit_converged_and_is_well_conditioned(reference):
 @pytest.mark.parametrize("start", ["rest", "free"])
 def test_projected_gradient_is_exact_and_vanishes_at_the_fit(records, start):
     t, u, y = records["elbow-open"]
-    t, u2, y2 = idf.check_record(t, u, y)
-    w = idf.default_frequencies(t, u2)
-    U, Y = idf.finite_fourier(t, u2, w), idf.finite_fourier(t, y2, w)
+    t, u2, y2 = check_record(t, u, y)
+    w = default_frequencies(t, u2)
+    U, Y = finite_fourier(t, u2, w), finite_fourier(t, y2, w)
     row = idf._Row(t, u2, U, Y[:, 1], w, start)
     weight = 1.0 / np.maximum(np.abs(Y[:, 1]), 1e-3 * np.abs(Y[:, 1]).max())
 

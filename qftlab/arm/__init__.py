@@ -4,6 +4,8 @@
 * :mod:`~qftlab.arm.paths` — joint motions for the identification, Cartesian test paths;
 * :mod:`~qftlab.arm.simulate` — the open-loop arm and the nonlinear closed loop (prefilter,
   PID, arm) with the metrics of a run;
+* :mod:`~qftlab.arm.records` — a sampled record's check, its finite Fourier transforms and
+  the default fitting band;
 * :mod:`~qftlab.arm.identify` — frequency-domain fits of ``a/(s(s+b))`` elements (SISO and
   2 × 2) from records;
 * :mod:`~qftlab.arm.linearize` — the arm's records, a fit per motion, the interval family;

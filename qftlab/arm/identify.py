@@ -8,7 +8,8 @@ and for a two-input two-output plant in which every output is explained by both 
 (:func:`fit_mimo_integrator_lag`).  The arm's identification campaign built on these fits
 (torque records of the arm, a fit per motion, the interval family) is
 :mod:`qftlab.arm.linearize`; the closed-loop check of the fitted models is
-:mod:`qftlab.arm.validation`.
+:mod:`qftlab.arm.validation`. The records' check, their finite Fourier transforms and the
+default fitting band are :mod:`qftlab.arm.records`.
 
 Method
 ------
@@ -84,16 +85,19 @@ from scipy import linalg, optimize
 from .. import _validate as V
 from ._lti import simulate_lti as _simulate_lti
 from ._lti import uniform_step as _uniform_step
+from .records import (
+    check_band,
+    check_record,
+    default_frequencies,
+    finite_fourier,
+    simpson_weights,
+)
 
 __all__ = [
     "ELEMENTS",
-    "MIN_SAMPLES",
     "MimoIntegratorLag",
-    "check_record",
-    "default_frequencies",
     "equivalent_diagonal_fit",
     "equivalent_diagonal_response",
-    "finite_fourier",
     "fit_frequency_response",
     "fit_integrator_lag",
     "fit_mimo_integrator_lag",
@@ -105,182 +109,9 @@ __all__ = [
     "simulate_integrator_lag",
 ]
 
-#: Fewest samples accepted in a record.
-MIN_SAMPLES = 64
-
 #: The four elements of a 2 × 2 plant: name, output index, input index (0-based).
 ELEMENTS = (("P11", 0, 0), ("P12", 0, 1), ("P21", 1, 0), ("P22", 1, 1))
 _ELEMENTS = ELEMENTS  # the name the fitting core uses
-
-
-# ----------------------------------------------------------------------------- validation
-def check_record(t, u, y, *, n_inputs=None, n_outputs=None):
-    """Validate a sampled record and return it as float arrays.
-
-    Parameters
-    ----------
-    t : array_like, shape (N,)
-        Sample times in s; strictly increasing and uniformly spaced (relative spread of the
-        steps below 1e-6).
-    u : array_like, shape (N,) or (N, m)
-        Input samples (e.g. torque in N·m).  No input channel may be constant.
-    y : array_like, shape (N,) or (N, p)
-        Output samples (e.g. joint angle in rad).
-    n_inputs, n_outputs : int, optional
-        Required number of columns of ``u`` and ``y`` (1 means a 1-D array is expected).
-
-    Returns
-    -------
-    t, u, y : ndarray
-        ``t`` of shape (N,), ``u`` of shape (N, m), ``y`` of shape (N, p).
-
-    Raises
-    ------
-    ValueError
-        For mismatched lengths, non-finite values, fewer than :data:`MIN_SAMPLES` samples,
-        non-increasing or non-uniform time, a constant input or a wrong number of channels.
-    """
-    t = V.as_array(t, "t", float, "sample times in s")
-    u = V.as_array(u, "u", float, "input samples")
-    y = V.as_array(y, "y", float, "output samples")
-    if t.ndim != 1:
-        raise ValueError(f"t must be a 1-D array of sample times, got shape {t.shape}")
-    for name, arr in (("u", u), ("y", y)):
-        if arr.ndim not in (1, 2):
-            raise ValueError(f"{name} must have shape (N,) or (N, channels), got {arr.shape}")
-        if arr.shape[0] != t.shape[0]:
-            raise ValueError(
-                f"length mismatch: t has {t.shape[0]} samples but {name} has {arr.shape[0]}; "
-                "pass one sample of every signal per time instant"
-            )
-    u2 = u.reshape(len(t), -1)
-    y2 = y.reshape(len(t), -1)
-    for name, arr, want in (("u", u2, n_inputs), ("y", y2, n_outputs)):
-        if want is not None and arr.shape[1] != want:
-            raise ValueError(f"{name} must have {want} channel(s), got {arr.shape[1]}")
-    if len(t) < MIN_SAMPLES:
-        raise ValueError(
-            f"record too short: {len(t)} samples, at least {MIN_SAMPLES} are needed; "
-            "sample faster or record longer"
-        )
-    for name, arr in (("t", t), ("u", u2), ("y", y2)):
-        if not np.all(np.isfinite(arr)):
-            raise ValueError(f"{name} contains NaN or infinite values")
-    dt = np.diff(t)
-    if np.any(dt <= 0):
-        raise ValueError("t must be strictly increasing")
-    h = (t[-1] - t[0]) / (len(t) - 1)
-    if np.max(np.abs(dt - h)) > 1e-6 * h:
-        raise ValueError(
-            "t must be uniformly sampled (steps differ by more than 1e-6 relative); "
-            "resample the record onto a uniform grid first"
-        )
-    scale = np.max(np.abs(u2), axis=0)
-    const = np.ptp(u2, axis=0) <= 1e-12 * np.maximum(scale, 1e-300)
-    if np.any(const):
-        raise ValueError(
-            f"input channel(s) {np.flatnonzero(const).tolist()} of u are constant; "
-            "a constant input carries no information on the dynamics"
-        )
-    return t, u2, y2
-
-
-def _check_freqs(freqs, name="freqs"):
-    w = V.as_array(freqs, name, float, "frequencies in rad/s").ravel()
-    if w.size < 4:
-        raise ValueError(f"{name} needs at least 4 frequencies in rad/s")
-    if not np.all(np.isfinite(w)) or np.any(w <= 0):
-        raise ValueError(f"{name} must be finite and strictly positive (rad/s)")
-    return w
-
-
-# ----------------------------------------------------------------------------- transforms
-def _simpson_weights(n, h):
-    """Composite Simpson weights for n uniform samples (3/8 rule closes an even count)."""
-    wts = np.zeros(n)
-    m = n if n % 2 == 1 else n - 3
-    wts[:m:2] += 2.0
-    wts[1:m:2] += 4.0
-    wts[0] -= 1.0
-    wts[m - 1] -= 1.0
-    wts *= h / 3.0
-    if m != n:
-        wts[m - 1 :] += 3.0 * h / 8.0 * np.array([1.0, 3.0, 3.0, 1.0])
-    return wts
-
-
-def finite_fourier(t, x, w):
-    """Finite Fourier transform of sampled signals over the record.
-
-    Parameters
-    ----------
-    t : array_like, shape (N,)
-        Uniform sample times in s (the record starts at ``t[0]``, taken as time zero).
-    x : array_like, shape (N,) or (N, k)
-        Signal samples.
-    w : array_like, shape (F,)
-        Frequencies in rad/s.
-
-    Returns
-    -------
-    X : ndarray, complex, shape (F,) or (F, k)
-        ``int_0^T x(t) exp(-j w t) dt`` by composite Simpson quadrature (error of order
-        ``(w h)^4`` relative, ``h`` the sample interval).
-    """
-    t = V.as_array(t, "t", float, "sample times in s")
-    x = V.as_array(x, "x", float, "signal samples")
-    w = V.as_array(w, "w", float, "frequencies in rad/s")
-    if t.ndim != 1 or t.size < 2 or x.shape[:1] != t.shape:
-        raise ValueError(f"t must be 1-D with >= 2 samples and x one row per time, got "
-                         f"t {t.shape}, x {x.shape}")
-    tau = t - t[0]
-    h = tau[-1] / (len(tau) - 1)
-    wts = _simpson_weights(len(tau), h)
-    kernel = np.exp(-1j * np.outer(w, tau))
-    xw = x * (wts if x.ndim == 1 else wts[:, None])
-    return kernel @ xw
-
-
-def default_frequencies(t, u, n=160, rel_level=1e-3):
-    """Default fitting band for a record: where the input carries energy.
-
-    Parameters
-    ----------
-    t : array_like, shape (N,)
-        Uniform sample times in s.
-    u : array_like, shape (N,) or (N, m)
-        Input samples.
-    n : int
-        Number of log-spaced frequencies returned.
-    rel_level : float
-        The band ends at the highest frequency at which the input transform (largest over
-        the channels) still reaches ``rel_level`` times its peak.
-
-    Returns
-    -------
-    w : ndarray, shape (n,)
-        Log-spaced frequencies in rad/s from ``0.2 * 2 pi / T`` to that frequency, never above
-        ``pi / (20 h)`` (a twentieth of the Nyquist frequency, where the quadrature of
-        :func:`finite_fourier` is still accurate to about 1e-6).
-    """
-    t = V.as_array(t, "t", float, "sample times in s")
-    if t.ndim != 1 or t.size < 2:
-        raise ValueError(f"t must be a 1-D array of >= 2 sample times, got shape {t.shape}")
-    n = V.integer(n, "n", minimum=2)
-    if n > 10**6:
-        raise ValueError(f"n must be at most 1e6 frequencies, got {n}")
-    rel_level = V.real(rel_level, "rel_level", positive=True)
-    T = t[-1] - t[0]
-    h = T / (len(t) - 1)
-    w_lo = 0.2 * 2.0 * np.pi / T
-    w_cap = np.pi / (20.0 * h)
-    trial = np.geomspace(w_lo, w_cap, 400)
-    mag = np.abs(finite_fourier(t, np.asarray(u, dtype=float), trial))
-    mag = mag.reshape(len(trial), -1).max(axis=1)
-    above = np.flatnonzero(mag >= rel_level * mag.max())
-    w_hi = trial[above[-1]] if above.size else w_cap
-    w_hi = max(w_hi, 20.0 * w_lo)
-    return np.geomspace(w_lo, min(w_hi, w_cap), n)
 
 
 # ----------------------------------------------------------------------------- least squares
@@ -322,7 +153,7 @@ def _impulse_terms(t, u, b, derivative=False):
     safe_b = np.where(small, 1.0, np.broadcast_to(b, bt.shape))
     h = np.where(small, tau[:, None] * (1 - bt / 2 + bt**2 / 6 - bt**3 / 24 + bt**4 / 120),
                  -np.expm1(-bt) / safe_b)
-    wts = _simpson_weights(len(t), (t[-1] - t[0]) / (len(t) - 1))
+    wts = simpson_weights(len(t), (t[-1] - t[0]) / (len(t) - 1))
     uw = u * wts[:, None]
     alpha, gamma = np.sum(h * uw, axis=0), np.sum(g * uw, axis=0)
     if not derivative:
@@ -566,7 +397,7 @@ def fit_integrator_lag(t, u, y, freqs=None, start="free"):
     y : array_like, shape (N,)
         Output samples (e.g. joint angle in rad).
     freqs : array_like, optional
-        Fitting frequencies in rad/s (> 0); default :func:`default_frequencies`.
+        Fitting frequencies in rad/s (> 0); default :func:`~qftlab.arm.records.default_frequencies`.
     start : {"free", "rest"}
         ``"free"``: initial and final values and rates are unknown (fitted transient terms).
         ``"rest"``: the record starts at rest; only the initial level is fitted and the end
@@ -582,7 +413,7 @@ def fit_integrator_lag(t, u, y, freqs=None, start="free"):
     Raises
     ------
     ValueError
-        For bad records (see :func:`check_record`) or bad ``freqs``.
+        For bad records (see :func:`~qftlab.arm.records.check_record`) or bad ``freqs``.
 
     Notes
     -----
@@ -594,7 +425,7 @@ def fit_integrator_lag(t, u, y, freqs=None, start="free"):
     """
     t, u2, y2 = check_record(t, u, y, n_inputs=1, n_outputs=1)
     _check_start(start)
-    w = default_frequencies(t, u2) if freqs is None else _check_freqs(freqs)
+    w = default_frequencies(t, u2) if freqs is None else check_band(freqs)
     U = finite_fourier(t, u2, w)
     Y = finite_fourier(t, y2[:, 0], w)
     a, b, info = _fit_row(_Row(t, u2, U, Y, w, _check_start(start)))
@@ -615,7 +446,7 @@ def input_condition_number(t, u, freqs=None):
     u : array_like, shape (N, 2)
         The two inputs.
     freqs : array_like, optional
-        Frequencies in rad/s; default :func:`default_frequencies`.
+        Frequencies in rad/s; default :func:`~qftlab.arm.records.default_frequencies`.
 
     Returns
     -------
@@ -629,7 +460,7 @@ def input_condition_number(t, u, freqs=None):
     u = V.real_array(u, "u", what="the two inputs, shape (N, 2)")
     if u.shape != (t.size, 2):
         raise ValueError(f"u must have shape ({t.size}, 2) (one row per time of t), got {u.shape}")
-    w = default_frequencies(t, u) if freqs is None else _check_freqs(freqs)
+    w = default_frequencies(t, u) if freqs is None else check_band(freqs)
     U = finite_fourier(t, u, w)
     A = _realify(U)
     A = A / np.linalg.norm(A, axis=0)
@@ -726,7 +557,8 @@ def fit_mimo_integrator_lag(t, u, y, freqs=None, max_condition=30.0, start="free
     y : array_like, shape (N, 2)
         The two outputs (e.g. joint angles, rad).
     freqs : array_like, optional
-        Fitting frequencies in rad/s; default :func:`default_frequencies` of ``u``.
+        Fitting frequencies in rad/s; default
+        :func:`~qftlab.arm.records.default_frequencies` of ``u``.
     max_condition : float
         Largest accepted :func:`input_condition_number`.  Above it the two inputs are too
         close to proportional over the band for ``P_i1`` and ``P_i2`` to be separated.
@@ -756,7 +588,7 @@ def fit_mimo_integrator_lag(t, u, y, freqs=None, max_condition=30.0, start="free
     t, u2, y2 = check_record(t, u, y, n_inputs=2, n_outputs=2)
     start = _check_start(start)
     max_condition = V.real(max_condition, "max_condition", positive=True, allow_inf=True)
-    w = default_frequencies(t, u2) if freqs is None else _check_freqs(freqs)
+    w = default_frequencies(t, u2) if freqs is None else check_band(freqs)
     kappa = input_condition_number(t, u2, w)
     if kappa > max_condition:
         raise ValueError(
@@ -889,7 +721,7 @@ def fit_frequency_response(w, G):
         Minimisers of ``sum |(a - b s G - s^2 G) / (s^2 G)|^2``, i.e. the relative error of
         ``1/G`` against ``s (s + b) / a`` (linear in ``a`` and ``b``).
     """
-    w = _check_freqs(w, "w")
+    w = check_band(w, "w")
     G = V.complex_array(G, "G", what="a complex frequency response").ravel()
     if G.shape != w.shape:
         raise ValueError(f"G must have one value per frequency of w ({w.size}), got {G.size}")
@@ -942,7 +774,7 @@ def equivalent_diagonal_fit(model, w):
         :func:`response_fit_percent` of the approximation against ``q_ii`` on ``w``.
     """
     _mimo_model(model)
-    w = _check_freqs(w, "w")
+    w = check_band(w, "w")
     out = {}
     for name, q in zip(("q11", "q22"), equivalent_diagonal_response(model, w), strict=True):
         a, b = fit_frequency_response(w, q)

@@ -19,11 +19,11 @@ from .. import _validate as V
 from .identify import (
     ELEMENTS,
     MimoIntegratorLag,
-    default_frequencies,
     equivalent_diagonal_fit,
     fit_mimo_integrator_lag,
     fit_percent,
 )
+from .records import default_frequencies
 
 __all__ = [
     "MAX_MODE_GROWTH",
