@@ -32,7 +32,9 @@ it is made, naming its size. Frequencies are in rad/s throughout.
 
 The module is longer than the package's usual ~800 lines because the default sampling's rule
 is stated in full where it is called (:meth:`ParametricPlant.default_samples`); its kernels,
-which know nothing of parameter names or intervals, live in :mod:`qftlab._sampling`.
+which know nothing of parameter names or intervals, live in :mod:`qftlab._sampling`. The
+samplings stay methods of the plant: each needs its parameter box, spacings and nominal, the
+one description of the family that the plant owns.
 """
 
 from __future__ import annotations

@@ -11,6 +11,12 @@
   (one task of a Monte-Carlo campaign, :mod:`qftlab.arm.nonlinear`).
 
 A failed or diverging integration raises ``SimulationError``; it never returns quiet NaNs.
+
+The module is a little over the package's usual ~800 lines and stays one: the closed loop's
+state layout (angles, rates, two states per joint law) is shared by the ODE and its Jacobian
+(:class:`ClosedLoop`), the ROS4 kernel that unpacks it into scalars, the dense output and the
+runner that sets the initial state and writes the frame, so a split would spread one
+numerical scheme, and the loop's internals, over two modules.
 """
 
 from __future__ import annotations
