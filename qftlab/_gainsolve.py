@@ -170,9 +170,12 @@ class GainSearch:
     def stable(self, A, B, k_db):
         """Every member stable with the pole margin at gains ``k_db`` (S,) (or (S, G))."""
         K = 10.0 ** (np.asarray(k_db, float) / 20.0)
-        if K.ndim == 1:
-            return routh_hurwitz(A + K[:, None, None] * B).all(axis=-1)
-        return routh_hurwitz(A[:, None] + K[:, :, None, None] * B[:, None]).all(axis=-1)
+        # a candidate without any allowed gain has k_db = inf: inf × 0 coefficients give NaN
+        # rows, which the Routh test counts as not stable (NaN > 0 is False)
+        with np.errstate(invalid="ignore"):
+            if K.ndim == 1:
+                return routh_hurwitz(A + K[:, None, None] * B).all(axis=-1)
+            return routh_hurwitz(A[:, None] + K[:, :, None, None] * B[:, None]).all(axis=-1)
 
     def robust(self, A, B, k_db):
         """Stable at ``k_db`` and, with a gain-reduction margin, at gains down to

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from qftlab import bounds, design, specs
-from qftlab.controllers import PID, FixedStructure, Rational
+from qftlab.controllers import PID, FixedStructure, PIDStructure, Rational
 from qftlab.plant import ParametricPlant
 from qftlab.templates import templates
 
@@ -213,9 +213,10 @@ def test_a_spec_too_tight_for_any_controller(problem):
 
 
 def test_prefilter_for_the_optimum_and_a_spread_too_large(problem, optima):
-    """The PID optimum sits on its tracking bounds (with the 0.1 dB gain margin): at
-    0.1 rad/s the band left for the prefilter is 1e-4 dB wide and no prefilter up to order 3
-    fits it — the error says where and how wide the band is. With the loop raised by 6 dB a
+    """The PID optimum sits on its tracking bounds (with the 0.1 dB gain margin): the band
+    left for the prefilter is narrower than the prefilter's margin asks (with the rand1bin
+    search, 0.434 dB wide at 0.955 rad/s, where the best order-3 prefilter falls 0.0025 dB
+    short) — the error says where and how wide the band is. With the loop raised by 6 dB a
     prefilter of two real poles keeps |F T_k| inside [|Tl|, |Tu|] (independent evaluation on
     the 81 × 81 box). A PID of a tenth of the gain has a spread wider than Tu/Tl allows: the
     error says where and by how many dB.
@@ -225,7 +226,8 @@ def test_prefilter_for_the_optimum_and_a_spread_too_large(problem, optima):
     P, tpl, b = problem
     d = optima["PID (any zeros)"]
     w_track = np.logspace(-1, 1, 101)  # where the tracking spec holds (0.1-10 rad/s)
-    with pytest.raises(design.InfeasibleDesignError, match=r"short at omega=0\.1\d* rad/s"):
+    with pytest.raises(design.InfeasibleDesignError,
+                       match=r"short at omega=[\d.]+ rad/s, where the band is [\d.e-]+ dB wide"):
         design.design_prefilter(tpl, d, TU, TL, w_track)
     c = d.controller
     f = 10 ** (6 / 20)
@@ -256,6 +258,18 @@ def test_designs_are_reproducible(problem, optima):
     _, tpl, b = problem
     again = design.optimal_pid(tpl, b, zeros="any")
     assert again.controller == optima["PID (any zeros)"].controller
+
+
+def test_a_larger_budget_or_another_seed_never_gives_a_higher_gain(problem):
+    """The global search must not do worse with more population or another seed: eq. 11's
+    PID with popsize 24 (twice the default) and with seed 2 reaches the default's kd to
+    0.1 %. Fails with scipy's best1bin mutation, which collapsed the population into a
+    second basin (kd 4.673 against 3.548 for both)."""
+    P, tpl, b = problem
+    kd = [design.optimal_controller(tpl, b, P, PIDStructure(zeros="real"), **kw)
+          .high_frequency_gain for kw in ({}, {"popsize": 24}, {"seed": 2})]
+    assert max(kd) <= min(kd) * (1 + 1e-3), kd
+    assert kd[0] == pytest.approx(3.548, rel=1e-3)
 
 
 def test_general_pid_not_worse_than_eq11(problem, optima):
