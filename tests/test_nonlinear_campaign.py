@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from qftlab import design, plotting
+from qftlab import design, io, plotting
 from qftlab.arm import nonlinear, paths
 from qftlab.arm.robot import TwoLinkArm
 from qftlab.arm.simulate import closed_loop, run_metrics
@@ -124,6 +124,31 @@ def test_campaign_records_seed_n_and_version():
     assert meta["seed"] == 9 and meta["n"] == 2 and meta["n_corners"] == 2
     assert meta["runs"] == len(table) == 2 * 2 * 2  # (2 random + 2 corners) x 2 paths
     assert meta["qftlab_version"] and meta["box"] == {"m1": [0.9, 1.1]}
+
+
+def test_a_committed_campaign_is_read_only_for_the_designs_it_ran(tmp_path, monkeypatch):
+    """The meta records each design's coefficients; reading the campaign for the same designs
+    works, for a design whose kd moved by 1e-5 (or a design the campaign never ran) it
+    raises and says to re-run. Fails if notebook 07 could show a campaign of an earlier
+    design as this one's."""
+    monkeypatch.setattr(io, "DATA_DIR", tmp_path)
+    table, meta = nonlinear.campaign({"d": DESIGN}, n=1, seed=9, n_jobs=1,
+                                     box={"m1": (0.9, 1.1)}, step=4e-3)
+    assert "wall_time_s" not in meta  # the file's bytes depend only on the computation
+    io.write_csv(table, nonlinear.CAMPAIGN_FILE, significant=nonlinear.CAMPAIGN_DIGITS)
+    io.write_json(meta, nonlinear.CAMPAIGN_META)
+    got, got_meta = nonlinear.read_campaign({"d": DESIGN})
+    assert len(got) == len(table) and got_meta["design_coefficients"] == meta[
+        "design_coefficients"]
+    c = DESIGN[2][0]
+    moved = {1: DESIGN[1], 2: (PID(c.kp, c.ki, c.kd * (1 + 1e-5)), DESIGN[2][1])}
+    with pytest.raises(ValueError, match=r"another 'd' design: joint 2's controller.*re-run"):
+        nonlinear.read_campaign({"d": moved})
+    with pytest.raises(ValueError, match=r"no design 'e'.*re-run"):
+        nonlinear.read_campaign({"e": DESIGN})
+    rec = nonlinear.design_record(DESIGN)["1"]["controller"]
+    # PID(kp, ki, kd) = (kd s² + kp s + ki)/s
+    assert rec == [[290.0, 1.8e4, 1.4e5], [1.0, 0.0]]
 
 
 def test_monte_carlo_on_a_local_dask_cluster_matches_joblib():

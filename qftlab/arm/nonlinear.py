@@ -35,7 +35,8 @@ from .robot import TwoLinkArm
 from .simulate import DEFAULT_STEP, closed_loop, run_batch, run_metrics
 
 __all__ = ["ERROR_TARGETS", "MONTE_CARLO_BOX", "campaign", "campaign_designs",
-           "campaign_summary", "convergence", "corner_arms", "main", "monte_carlo",
+           "campaign_summary", "convergence", "corner_arms", "design_record", "main",
+           "monte_carlo",
            "nonlinear_run", "nonlinear_runs", "random_arms", "read_campaign"]
 
 #: The paper's joint-error levels (rad): within about ±1.5e-3 on the ellipse (Fig. 14) and
@@ -48,6 +49,10 @@ MONTE_CARLO_BOX = {"m1": (0.5, 1.5), "m2": (0.5, 1.5), "l1": (0.8, 1.2), "l2": (
 #: Arms per joblib task: one task builds the command once and runs these arms.
 CHUNK = 16
 CAMPAIGN_FILE, CAMPAIGN_META = "monte_carlo.csv", "monte_carlo_meta.json"
+#: Relative tolerance at which the designs recorded with a committed campaign must equal the
+#: designs it is read for (:func:`read_campaign`): a design changed since the campaign ran
+#: makes the committed result stale.
+CAMPAIGN_DESIGN_RTOL = 1e-6
 #: Significant digits of the campaign's numbers (the closed loop's discretisation error is
 #: below 1e-4 relative; round-off moves them by about 1e-11).
 CAMPAIGN_DIGITS = 5
@@ -390,18 +395,18 @@ def campaign(designs, n: int = 1000, seed: int = 2026, n_jobs: int = -1, backend
     table : pandas.DataFrame
         The :func:`monte_carlo` rows.
     meta : dict
-        ``seed, n, n_corners, box, paths, designs, step_s, qftlab_version, runs`` and
-        ``wall_time_s`` (of this run, on ``n_jobs`` workers).
+        ``seed, n, n_corners, box, paths, designs, step_s, qftlab_version, runs, n_jobs,
+        backend`` and ``design_coefficients`` (:func:`design_record` of each design, which
+        :func:`read_campaign` checks). No wall time: the file's bytes depend only on the
+        computation (``python -m qftlab.arm.nonlinear --full`` prints the time).
     """
     if not isinstance(designs, dict) or not designs or _is_design(designs):
         raise TypeError("designs must be a dict name -> design, e.g. campaign_designs()")
     for name, d in designs.items():
         _split_design(d, f"designs[{name!r}]")
     box = _box(MONTE_CARLO_BOX if box is None else box)
-    start = time.perf_counter()
     table = monte_carlo(designs, n, seed=seed, n_jobs=n_jobs, backend=backend, box=box,
                         corners=True, **kw)
-    wall = time.perf_counter() - start
     meta = {"seed": int(seed), "n": int(n), "n_corners": 2 ** len(box),
             "box": {k: list(v) for k, v in box.items()},
             "distribution": "each factor uniform in its box range, independent; link "
@@ -409,8 +414,34 @@ def campaign(designs, n: int = 1000, seed: int = 2026, n_jobs: int = -1, backend
             "paths": sorted(set(table["path"])), "designs": list(designs),
             "step_s": float(kw.get("step", DEFAULT_STEP)), "qftlab_version": __version__,
             "runs": int(len(table)), "n_jobs": int(n_jobs), "backend": backend or "loky",
-            "wall_time_s": round(wall, 1)}
+            "design_coefficients": {name: design_record(d) for name, d in designs.items()}}
     return table, meta
+
+
+def design_record(design) -> dict:
+    """The transfer-function coefficients of a two-joint design, as a campaign records them.
+
+    Parameters
+    ----------
+    design : dict joint -> (controller, prefilter)
+        As :func:`qftlab.design.read_design` returns.
+
+    Returns
+    -------
+    dict
+        ``{"1": {"controller": [num, den], "prefilter": [num, den]}, "2": ...}``, each
+        polynomial highest power first, scaled so that the denominator's leading
+        coefficient is 1, at 10 significant digits.
+    """
+    controllers, prefilters = _split_design(design)
+
+    def coefficients(obj):
+        tf = obj.tf()
+        num, den = (np.asarray(c, float).ravel() for c in (tf.num[0][0], tf.den[0][0]))
+        return [[float(f"{v:.10g}") for v in c / den[0]] for c in (num, den)]
+
+    return {str(j): {"controller": coefficients(controllers[j]),
+                     "prefilter": coefficients(prefilters[j])} for j in (1, 2)}
 
 
 def campaign_designs() -> dict:
@@ -422,10 +453,45 @@ def campaign_designs() -> dict:
             "workbook": qdesign.read_design(io.read_json("design.json"))}
 
 
-def read_campaign():
+def read_campaign(designs=None):
     """The committed campaign: ``(table, meta)`` from ``data/monte_carlo.csv`` and
-    ``data/monte_carlo_meta.json``."""
-    return io.read_csv(CAMPAIGN_FILE), io.read_json(CAMPAIGN_META)
+    ``data/monte_carlo_meta.json``.
+
+    Parameters
+    ----------
+    designs : dict name -> design, optional
+        The designs the campaign is read for (e.g. :func:`campaign_designs`). Each must equal
+        the design the campaign ran, coefficient by coefficient to
+        :data:`CAMPAIGN_DESIGN_RTOL`; otherwise the committed result belongs to another
+        design and a ``ValueError`` says to re-run it.
+    """
+    table, meta = io.read_csv(CAMPAIGN_FILE), io.read_json(CAMPAIGN_META)
+    if designs is None:
+        return table, meta
+    if not isinstance(designs, dict) or not designs or _is_design(designs):
+        raise TypeError("designs must be a dict name -> design, e.g. campaign_designs()")
+    rerun = ("re-run it: python -m qftlab.arm.nonlinear --full, or notebook 07 with "
+             "QFTLAB_MONTE_CARLO=1")
+    recorded = meta.get("design_coefficients")
+    if not isinstance(recorded, dict):
+        raise ValueError(f"{CAMPAIGN_META} records no design coefficients, so the committed "
+                         f"campaign cannot be checked against the designs; {rerun}")
+    for name, d in designs.items():
+        if name not in recorded:
+            raise ValueError(f"the committed campaign ran no design {name!r} (it ran "
+                             f"{sorted(recorded)}); {rerun}")
+        now = design_record(d)
+        for joint, parts in now.items():
+            for part, polys in parts.items():
+                then = recorded[name].get(joint, {}).get(part)
+                same = then is not None and len(then) == 2 and all(
+                    len(a) == len(b) and np.allclose(a, b, rtol=CAMPAIGN_DESIGN_RTOL, atol=0)
+                    for a, b in zip(polys, then, strict=True))
+                if not same:
+                    raise ValueError(
+                        f"the committed campaign ran another {name!r} design: joint {joint}'s "
+                        f"{part} was {then}, is {polys}; {rerun}")
+    return table, meta
 
 
 def _targets(targets):
@@ -559,15 +625,17 @@ def main(argv=None) -> int:
     parser.add_argument("--jobs", type=int, default=-1, help="joblib workers (default all)")
     args = parser.parse_args(argv)
     if args.full:
+        start = time.perf_counter()
         table, meta = campaign(campaign_designs(), n=args.n, seed=args.seed, n_jobs=args.jobs)
+        wall = time.perf_counter() - start
         io.write_csv(table, CAMPAIGN_FILE, significant=CAMPAIGN_DIGITS)
         io.write_json(meta, CAMPAIGN_META)
-        print(f"{meta['runs']} runs in {meta['wall_time_s']} s; wrote {CAMPAIGN_FILE} and "
-              f"{CAMPAIGN_META}")
+        print(f"{meta['runs']} runs in {wall:.1f} s ({meta['runs'] / wall:.1f} runs per "
+              f"second on n_jobs={args.jobs}); wrote {CAMPAIGN_FILE} and {CAMPAIGN_META}")
     else:
-        table, meta = read_campaign()
+        table, meta = read_campaign(campaign_designs())
         print(f"committed campaign: n={meta['n']}, seed={meta['seed']}, {meta['runs']} runs "
-              f"({meta['wall_time_s']} s); --full re-runs it")
+              "on the current designs; --full re-runs it")
     with pd.option_context("display.width", 160, "display.max_columns", 40):
         print(campaign_summary(table).T.to_string())
     return 0
