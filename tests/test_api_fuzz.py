@@ -946,7 +946,9 @@ EXEMPT_CLOSED_LOOP = {"arm.simulate.RUN_METRICS": "a constant (the metric names)
                       "arm.nonlinear.ERROR_TARGETS": "a constant (the paper's error levels)",
                       "arm.nonlinear.MONTE_CARLO_BOX": "a constant (the campaign's box)",
                       "arm.nonlinear.campaign_designs": "takes no arguments",
-                      "arm.nonlinear.read_campaign": "takes no arguments",
+                      "arm.nonlinear.read_campaign": "reads the committed data files; its "
+                                                     "designs check is tested in "
+                                                     "test_nonlinear_campaign.py",
                       "arm.nonlinear.main": "the command line (argparse answers bad "
                                             "arguments by exiting)"}
 
@@ -1031,6 +1033,8 @@ ENTRIES += [
           lambda: {"designs": {"d": _design2()}, "n": 1, "seed": 0, "n_jobs": 1,
                    "backend": None, "box": {"m1": (0.9, 1.1)}, "paths_": [_cl_path()]},
           aliases={"paths_": ("path",)}, allowed=DOMAIN, skip=("n_jobs",)),
+    Entry("arm.nonlinear.design_record", nonlinear.design_record,
+          lambda: {"design": _design2()}),
     Entry("arm.nonlinear.random_arms", nonlinear.random_arms,
           lambda: {"n": 3, "seed": 1, "box": {"m1": (0.5, 1.5)}}),
     Entry("arm.nonlinear.corner_arms", nonlinear.corner_arms,

@@ -9,7 +9,7 @@ from scipy.integrate import solve_ivp
 
 from qftlab import design_check, mimo, paper, specs
 from qftlab.controllers import PID, PIDStructure, Prefilter
-from qftlab.mimo.time import step_responses
+from qftlab.mimo.time import settling_times, step_responses
 
 W = np.array([0.01, 0.7, 2.0, 10.0, 100.0, 1000.0, 1e4])
 
@@ -183,3 +183,23 @@ def test_a_refinement_pass_makes_the_last_loop_meet_its_spec_on_the_coupled_loop
     assert mimo.robustly_stable(P, G).stable
     with pytest.raises(ValueError, match="refine"):
         mimo.design_loops(P, spec_sets, w, structures, refine=-1)
+
+
+def test_settling_times_is_the_first_time_every_sample_stays_in_the_band():
+    """Two samples, two loops: loop 1 leaves the 2 % band last at t[5] (sample 1), so it
+    settles at t[6]; loop 2 never leaves it (t[0]); a loop still outside at the end is nan.
+    Fails on an off-by-one (the last time outside instead of the first time inside), on a
+    sample or an output mixed up (the coupling outputs y[:, :, i, j], i != j, must not
+    count), or on a band read in percent."""
+    t = np.linspace(0.0, 0.9, 10)
+    y = np.ones((2, 10, 2, 2))
+    y[0, :3, 0, 0] = 0.5
+    y[1, 5, 0, 0] = 1.03
+    y[:, :, 0, 1] = 5.0  # coupling: ignored
+    np.testing.assert_allclose(settling_times(y, t), [t[6], t[0]])
+    np.testing.assert_allclose(settling_times(y, t, band=0.05), [t[3], t[0]])
+    y[0, -1, 1, 1] = 0.9
+    got = settling_times(y, t)
+    assert got[0] == t[6] and np.isnan(got[1])
+    with pytest.raises(ValueError, match="y must be step_responses"):
+        settling_times(y[:, :5], t)

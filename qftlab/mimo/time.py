@@ -27,7 +27,7 @@ from .. import _validate as V
 from ..controllers import as_controller
 from .plant_matrix import PlantMatrix
 
-__all__ = ["step_responses"]
+__all__ = ["settling_times", "step_responses"]
 
 
 def _ccf(num: np.ndarray, den: np.ndarray, name: str):
@@ -224,3 +224,39 @@ def step_responses(P: PlantMatrix, controllers, prefilters, t, samples=None) -> 
         y[:, m] = Cy @ x
         x = Phi @ x + Gam
     return y
+
+
+def settling_times(y, t, band: float = 0.02) -> np.ndarray:
+    """The time from which every sample's tracked output stays within ``band`` of 1.
+
+    Parameters
+    ----------
+    y : numpy.ndarray
+        ``y[k, m, i, j]`` of :func:`step_responses` (sample ``k``, time ``t[m]``, output
+        ``i``, reference ``j``).
+    t : array_like
+        The time grid of ``y`` (s).
+    band : float
+        Settling band, a fraction of the unit step (default 0.02, 2 %).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n,)``: for each loop ``i`` the first grid time from which ``|y[k, :, i, i] − 1| <=
+        band`` for every sample ``k`` (s), so resolved to the grid step; ``nan`` where some
+        sample is still outside at the last time.
+    """
+    y = np.asarray(y)
+    t = V.real_array(t, "t", ndim=1, what="the time grid of y in s")
+    if y.ndim != 4 or y.shape[1] != t.size or y.shape[2] != y.shape[3]:
+        raise ValueError(f"y must be step_responses' (samples, {t.size}, n, n) array, "
+                         f"got shape {y.shape}")
+    band = V.real(band, "band", positive=True)
+    out = np.full(y.shape[2], np.nan)
+    for i in range(y.shape[2]):
+        outside = (np.abs(y[:, :, i, i] - 1.0) > band).any(axis=0)
+        if not outside[-1]:
+            last = np.flatnonzero(outside)
+            out[i] = t[0] if last.size == 0 else t[last[-1] + 1]
+    return out
+
