@@ -1106,8 +1106,11 @@ class LoopShaper:
         ], layout=wd.Layout(flex="1 1 360px", min_width="340px", max_width="600px"))
         spec_panel = wd.VBox([self.spec_title, wd.HBox([self.mu, self.show]), self.dscale],
                              layout=wd.Layout(width="100%"))
+        # no wider than the chart (the spec panel's title wraps), so that at 1024 px the
+        # controls still fit beside it
         left = wd.VBox([wd.HBox([self.chart_mode, self.view_reset]), self.canvas, spec_panel,
-                        self.info], layout=wd.Layout(flex="0 0 auto", margin="0 12px 0 0"))
+                        self.info], layout=wd.Layout(flex="0 0 auto", margin="0 12px 0 0",
+                                                     max_width=f"{round(width * 100) + 20}px"))
         self.ui = wd.HBox([left, controls], layout=wd.Layout(flex_flow="row wrap",
                                                              align_items="flex-start"))
         for k in keys:
@@ -1195,8 +1198,8 @@ class LoopShaper:
             self.dscale.value = k
             self.spec_title.value = (f"<b>specifications of {p.name}</b> "
                                      f"<span style='color:{GREY}'>(each loop has its own; "
-                                     f"'save' checks the workbook's: |T| ≤ "
-                                     f"{p.workbook_specs[0]:g}, δ scale "
+                                     f"'save' checks the workbook's: |T|&nbsp;≤&nbsp;"
+                                     f"{p.workbook_specs[0]:g}, δ&nbsp;scale&nbsp;"
                                      f"{p.workbook_specs[1]:g})</span>")
         finally:
             self._quiet -= 1

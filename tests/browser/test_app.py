@@ -139,13 +139,14 @@ def test_page_shows_the_saved_optimum_every_control_named_and_fits_1280_and_1024
     optimum of joint 1 (kp, ki, kd, every margin as saved, the summary "all N met"), the
     data folder named. At 1280×800 the chart, the sliders, the buttons and every margin row
     are inside the window together, nothing overflows sideways and no button label is cut;
-    at 1024 px wide nothing is clipped either. Joint 2 shows its own optimum on another
-    chart.
+    so they are at 1024×800 (the controls beside the chart, not under it). Joint 2 shows its
+    own optimum on another chart.
 
     Fails if a widget does not render (a widget-manager, ipympl or anywidget mismatch), if a
     slider has no accessible name, if a loaded design is rounded (kd off by up to 1 %), if
     the tab title is the notebook's file name, or on the issue's layout (the readout cut off
-    at 200 rad/s at 1280×800, button labels truncated at 1024 px)."""
+    at 200 rad/s at 1280×800, button labels truncated at 1024 px; at 1024 px the controls
+    wrapped under the chart, below the window)."""
     context, page = new_page(browser, viewport={"width": 1280, "height": 800})
     try:
         r = _open(page, server)
@@ -171,7 +172,7 @@ def test_page_shows_the_saved_optimum_every_control_named_and_fits_1280_and_1024
         _layout_ok(page, 1280, 800)
         page.set_viewport_size({"width": 1024, "height": 800})
         page.wait_for_timeout(300)  # the layout reflows
-        _layout_ok(page, 1024, None)
+        _layout_ok(page, 1024, 800)
         before = chart(page)
         r2 = click(page, "joint 2")
         _assert_pid(r2, doc["loops"]["2"], "joint 2")
