@@ -10,8 +10,11 @@ Serves ``python -m qftlab.app`` on a free local port (on a copy of ``data/``, or
 for: an arrow key on the kd slider (goal ≤ 50 ms to the readout, ≤ 100 ms to the chart), an
 edit of the |T| limit (new bounds computed and drawn, goal ≤ 200 ms), a joint switch (goal
 ≤ 200 ms); and the time to a usable page (readout and chart drawn, goal ≤ 4 s): the first
-page, from the server's "listening" line (its kernel starts with the server), and a page
-opened once the server's preheated kernel is ready (the usual case).
+page, from the server's "listening on" line (printed once the preheated kernel has run the
+page's cell; before it the server prints "port bound"), and a page opened once the server's
+preheated kernel is ready again (the usual case). Beside it, the server's own start: from
+launching ``python -m qftlab.app`` to its "port bound" and "listening on" lines, and to the
+first page usable.
 
 Run from the repository root:
 
@@ -100,13 +103,14 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def wait_preheated(srv, timeout=120.0):
-    """Until the server holds exactly one kernel (the pooled one) and it has used no CPU for a
-    second (it has run the page's cell)."""
+def wait_preheated(srv, exclude=(), timeout=120.0):
+    """Until the server holds exactly one kernel besides ``exclude`` (the pages' kernels, not
+    culled yet): the pooled one, and it has used no CPU for a second (it has run the page's
+    cell)."""
     deadline = time.monotonic() + timeout
     last, still = None, 0
     while time.monotonic() < deadline:
-        k = _kernels(srv)
+        k = [pid for pid in _kernels(srv) if pid not in exclude]
         cpu = _cpu_s(k[0]) if len(k) == 1 else None
         still = still + 1 if cpu is not None and cpu == last else 0
         last = cpu
@@ -126,16 +130,28 @@ def one_round(pw, data_src: Path, runs: int) -> dict:
         srv = Server([sys.executable, "-m", "qftlab.app", "--port", str(port), "--no-browser",
                       "--data-dir", str(data)], server_env(data))
         browser = pw.chromium.launch(executable_path=find_chromium(), headless=True)
-        srv.start(lambda s: "listening on" in s.output)
+        t_launch = time.monotonic()
+        srv.start(lambda s: "port bound" in s.output or "listening on" in s.output)
+        t_bound = time.monotonic()
+        while "listening on" not in srv.output:
+            if srv.proc.poll() is not None or time.monotonic() - t_launch > 120:
+                raise RuntimeError(f"server never said it listens:\n{srv.output}")
+            time.sleep(0.05)
         t_up = time.monotonic()
+        result["launch_to_bound_s"] = round(t_bound - t_launch, 2)
+        result["launch_to_listening_s"] = round(t_up - t_launch, 2)
         try:
+            # the pooled kernel, which the first page takes: it lives on until it is culled,
+            # while the pool refills (the first page's request starts the refill)
+            pages = set(_kernels(srv))
             context = browser.new_context(viewport={"width": 1280, "height": 800})
             page = context.new_page()
             page.goto(f"http://127.0.0.1:{port}/", timeout=120_000)
             page.wait_for_function(READY, timeout=120_000)
             result["first_page_s"] = round(time.monotonic() - t_up, 2)
+            result["launch_to_first_page_s"] = round(time.monotonic() - t_launch, 2)
             context.close()
-            wait_preheated(srv)
+            wait_preheated(srv, exclude=pages)
             context = browser.new_context(viewport={"width": 1280, "height": 800})
             page = context.new_page()
             t0 = time.monotonic()
@@ -187,7 +203,8 @@ def main(argv=None) -> int:
             print(f"round {k + 1}: {json.dumps(r)}", flush=True)
     load1 = os.getloadavg()[0]
     med = {key: round(statistics.median(r[key] for r in rounds), 2)
-           for key in ("first_page_s", "preheated_page_s")}
+           for key in ("first_page_s", "preheated_page_s", "launch_to_bound_s",
+                       "launch_to_listening_s", "launch_to_first_page_s")}
     for key in ("key", "spec_edit", "joint_switch"):
         med[key] = {m: round(statistics.median(r[key][m] for r in rounds), 1)
                     for m in rounds[0][key]}
@@ -195,8 +212,11 @@ def main(argv=None) -> int:
     med["rounds"] = len(rounds)
     print(f"medians over {len(rounds)} rounds (load average {load0:.2f} before, {load1:.2f} "
           f"after, {os.cpu_count()} cores):")
-    print(f"page usable: {med['first_page_s']} s (first page, from the server's 'listening' "
+    print(f"page usable: {med['first_page_s']} s (first page, from the server's 'listening on' "
           f"line), {med['preheated_page_s']} s (a page opened with the preheated kernel ready)")
+    print(f"server start: 'port bound' {med['launch_to_bound_s']} s, 'listening on' "
+          f"{med['launch_to_listening_s']} s, first page usable "
+          f"{med['launch_to_first_page_s']} s after launching python -m qftlab.app")
     for key, what in (("key", "arrow key on kd"), ("spec_edit", "|T| limit edited"),
                       ("joint_switch", "joint switch")):
         s = med[key]

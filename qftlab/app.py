@@ -21,7 +21,10 @@ repository's ``data/``.
 One kernel is kept preheated (Voilà's pool: it has run the page's cell before the page is
 opened), so that a page opens in about a second; kernels of closed pages are culled after
 ``--cull-idle`` seconds, and a kernel handed to a page that has not connected yet gets the
-same time to connect (:func:`_kernel_manager_class`).
+same time to connect (:func:`_kernel_manager_class`). With preheating the app prints its
+"listening on" line (and opens the browser) once that first kernel has run the page's cell,
+so the first page is as quick as the next; until then it prints that it is preparing the
+page (the port is already bound, a page opened then waits for that kernel).
 """
 
 from __future__ import annotations
@@ -48,7 +51,8 @@ from .plant import ParametricPlant
 from .templates import templates
 
 __all__ = ["APP_NOTEBOOK", "CULL_IDLE", "DATA_ENV", "EQUIVALENT_PLANTS", "POOL_REFILL_S",
-           "PROBLEM_KEYS", "build_shaper", "main", "paper_problems", "voila_argv"]
+           "PROBLEM_KEYS", "READY_TIMEOUT_S", "build_shaper", "main", "paper_problems",
+           "voila_argv"]
 
 #: the notebook Voilà serves (one code cell: ``build_shaper()``)
 APP_NOTEBOOK = Path(__file__).with_name("loop_shaper_app.ipynb")
@@ -62,6 +66,8 @@ TRACKING_FROM = 10.0
 CULL_IDLE = 60.0
 #: seconds after a preheated kernel is taken before the next one is started
 POOL_REFILL_S = 5.0
+#: seconds the app waits for its first preheated kernel before it says it listens anyway
+READY_TIMEOUT_S = 45.0
 
 
 def _data_dir(data_dir) -> Path:
@@ -427,8 +433,10 @@ def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     try:
         folder = _data_dir(args.data_dir).resolve()
-        vargv = voila_argv(args.port, args.ip, open_browser=not args.no_browser,
-                           cull_idle=args.cull_idle, preheat=not args.no_preheat)
+        preheat = not args.no_preheat
+        # with preheating the app opens the browser itself, once the page is ready
+        vargv = voila_argv(args.port, args.ip, open_browser=not (args.no_browser or preheat),
+                           cull_idle=args.cull_idle, preheat=preheat)
     except (TypeError, ValueError) as exc:
         print(f"qftlab.app: {exc}", file=sys.stderr)
         return 2
@@ -447,12 +455,53 @@ def main(argv=None) -> int:
     host = f"[{args.ip}]" if ":" in args.ip else args.ip
     url = f"http://{host}:{args.port}/"
 
-    def announce():
-        # runs once the server's loop is up, i.e. after the port is bound
-        print(f"qftlab loop shaper listening on {url} (data folder {folder}); "
-              "Ctrl-C stops it", flush=True)
+    loop = tornado.ioloop.IOLoop.current()
+    announced = []
 
-    tornado.ioloop.IOLoop.current().add_callback(announce)
+    def announce(note=""):
+        if announced:
+            return
+        announced.append(True)
+        print(f"qftlab loop shaper listening on {url} (data folder {folder}){note}; "
+              "Ctrl-C stops it", flush=True)
+        if preheat and not args.no_browser:
+            app.launch_browser()
+
+    def started():
+        # runs once the server's loop is up, i.e. after the port is bound
+        if not preheat or announced:
+            announce()
+            return
+        print(f"qftlab loop shaper: port bound ({url}), preparing the page (a kernel runs "
+              "its cell) ...", flush=True)
+        loop.call_later(READY_TIMEOUT_S, announce,
+                        f" (the page's kernel is not ready after {READY_TIMEOUT_S:g} s; a page "
+                        "waits for it)")
+        ticker.start()
+
+    renders = []
+
+    def poll():
+        # Voilà's pool (0.5): {notebook: [task -> {"task": the notebook's run, ...}]}; a
+        # kernel taken by a page leaves the pool, its run stays in ``renders``
+        if announced:
+            ticker.stop()
+            return
+        for pool in getattr(app.kernel_manager, "_pools", {}).values():
+            for item in pool:
+                if not item.done():
+                    continue
+                if item.cancelled() or item.exception() is not None:
+                    announce(" (the page's kernel failed to start)")
+                    return
+                run = item.result().get("task")
+                if run is not None and run not in renders:
+                    renders.append(run)
+        if any(run.done() for run in renders):
+            announce()
+
+    ticker = tornado.ioloop.PeriodicCallback(poll, 100)
+    loop.add_callback(started)
     config = Config()
     config.VoilaConfiguration.multi_kernel_manager_class = _kernel_manager_class()
     app = Voila(config=config)
