@@ -1050,7 +1050,9 @@ ENTRIES += [
     Entry("arm.nonlinear.campaign", nonlinear.campaign,
           lambda: {"designs": {"d": _design2()}, "n": 1, "seed": 0, "n_jobs": 1,
                    "backend": None, "box": {"m1": (0.9, 1.1)}, "paths_": [_cl_path()]},
-          aliases={"paths_": ("path",)}, allowed=DOMAIN, skip=("n_jobs",)),
+          # n not fuzzed here: campaign passes it to monte_carlo, whose n is fuzzed above;
+          # a valid large n (a hypothesis array of 4194) ran 8388 closed loops, 46 s of CI
+          aliases={"paths_": ("path",)}, allowed=DOMAIN, skip=("n_jobs", "n")),
     Entry("arm.nonlinear.design_record", nonlinear.design_record,
           lambda: {"design": _design2()}),
     Entry("arm.nonlinear.random_arms", nonlinear.random_arms,
