@@ -464,14 +464,27 @@ def _binding(cols: dict, names: list) -> list:
     return out
 
 
+#: Violations the summary line lists one by one; beyond that it names the worst ones (the
+#: table lists every frequency), so the line stays short enough for a narrow readout.
+SUMMARY_ITEMS = 3
+
+
 def _summary_line(margins: pd.DataFrame, binding: list) -> str:
-    """``"all 9 met"`` or ``"2 violated: 200 rad/s tracking −0.11 dB, …"``."""
+    """``"all 9 met"``, ``"2 violated: 200 rad/s tracking −0.11 dB, …"`` (by frequency) or,
+    beyond :data:`SUMMARY_ITEMS` violations, ``"8 violated, worst: …, and 5 more"``."""
     bad = np.flatnonzero(~margins["met"].to_numpy())
     if not bad.size:
         return f"all {len(margins)} met"
     w, m = margins["omega"].to_numpy(), margins["margin_db"].to_numpy()
-    items = [f"{w[i]:g} rad/s {binding[i]} {m[i]:+.2f} dB".replace("-", "−") for i in bad]
-    return f"{bad.size} violated: " + ", ".join(items)
+
+    def item(i):
+        return f"{w[i]:g} rad/s {binding[i]} {m[i]:+.2f} dB".replace("-", "−")
+
+    if bad.size <= SUMMARY_ITEMS:
+        return f"{bad.size} violated: " + ", ".join(item(i) for i in bad)
+    worst = bad[np.argsort(m[bad], kind="stable")[:SUMMARY_ITEMS]]
+    return (f"{bad.size} violated, worst: " + ", ".join(item(i) for i in worst)
+            + f", and {bad.size - SUMMARY_ITEMS} more")
 
 
 def shaper_state(problem: ShaperProblem, K: float, T1: float, T2: float, a: float = 1e3,

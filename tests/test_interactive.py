@@ -7,6 +7,7 @@ import stat
 
 import control
 import numpy as np
+import pandas as pd
 import pytest
 
 from qftlab import bounds, interactive, specs, verify
@@ -432,3 +433,21 @@ def test_two_loops_switch_without_a_full_draw_after_the_idle_prerender(tmp_path,
     assert full == [] and sh.state["pid"] == PAPER and sh._layers["bkey"][0] == 2
     sh.select_loop(1)
     assert full == [] and sh.state["pid"] == GOOD
+
+
+def test_a_long_list_of_violations_names_the_worst_and_counts_the_rest():
+    """Up to three violations are listed by frequency; beyond, the three worst (most negative
+    margin first) and how many more, so the line fits a narrow readout. Fails if the worst
+    are taken by frequency, the count of the rest is off, or a met frequency is listed."""
+    w = np.array([0.01, 0.7, 2.0, 10.0, 100.0, 200.0])
+    m = np.array([-11.38, -3.0, 0.5, -8.44, -0.40, -1.04])
+    margins = pd.DataFrame({"omega": w, "margin_db": m, "met": m >= 0})
+    binding = ["tracking"] * 4 + ["stability", "tracking"]
+    assert interactive._summary_line(margins, binding) == (
+        "5 violated, worst: 0.01 rad/s tracking −11.38 dB, 10 rad/s tracking −8.44 dB, "
+        "0.7 rad/s tracking −3.00 dB, and 2 more")
+    few = margins.assign(met=m >= -1.5)
+    assert interactive._summary_line(few, binding) == (
+        "3 violated: 0.01 rad/s tracking −11.38 dB, 0.7 rad/s tracking −3.00 dB, "
+        "10 rad/s tracking −8.44 dB")
+    assert interactive._summary_line(margins.assign(met=True), binding) == "all 6 met"
