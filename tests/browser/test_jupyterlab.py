@@ -15,8 +15,8 @@ from qftlab.io import REPO_ROOT
 pytestmark = pytest.mark.browser
 
 NOTEBOOK = "05-loop-shaping.ipynb"
-#: Run All of notebook 05 (two optimum searches, prefilters, step envelopes) on a loaded
-#: 2-core machine
+#: Run All of notebook 05 (the committed design study read, the two loops' designs rebuilt,
+#: prefilters, step envelopes) on a loaded 2-core machine
 RUN_ALL_MS = 600_000
 KERNEL_IDLE = ("() => { const w = window.jupyterapp && window.jupyterapp.shell.currentWidget;"
                " const k = w && w.sessionContext && w.sessionContext.session"
@@ -27,9 +27,14 @@ KERNEL_IDLE = ("() => { const w = window.jupyterapp && window.jupyterapp.shell.c
 @pytest.fixture()
 def lab(browser, tmp_path, data_dir):
     """JupyterLab on a free local port, on a copy of notebook 05 (autosave never touches the
-    committed one), with data and figures going to temporary folders."""
+    committed one), with data (the committed paper.json, design.json and design study) and
+    figures going to temporary folders."""
     root = tmp_path / "root"
     root.mkdir()
+    # the committed design study, as a fresh clone has it (without it, cell 9 re-runs the
+    # whole study: about 5 minutes of the suite's CI time)
+    for name in ("design_study.csv", "design_study_meta.json"):
+        shutil.copy(REPO_ROOT / "data" / name, data_dir / name)
     shutil.copy(REPO_ROOT / "notebooks" / NOTEBOOK, root / NOTEBOOK)
     for sub in ("figures", "settings", "workspaces"):
         (tmp_path / sub).mkdir()
