@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from qftlab import bounds as bd
-from qftlab import plotting
+from qftlab import plotting, specs
 from qftlab.plant import ParametricPlant
 from qftlab.templates import templates
 
@@ -105,4 +105,41 @@ def test_plot_bounds_draws_each_edge_at_its_phase(shuffle):
     ys = sorted((y for _, y in got), key=lambda y: np.nansum(y))
     np.testing.assert_array_equal(ys[0], want_low)
     np.testing.assert_array_equal(ys[1], want_top)
+    plt.close(fig)
+
+
+def test_bound_polyline_holds_every_edge_plot_bounds_draws_in_order_split_by_nan():
+    """On real stability bounds of a/(s(s+b)) at three frequencies (one of them with two
+    forbidden intervals at some phases, so four edges), each frequency's single polyline
+    is exactly the lines :func:`plot_bounds` draws for it, joined in their order with one
+    NaN point between them, and an inactive frequency gives an empty polyline. Fails on a
+    dropped edge (the live shaper would hide part of a bound), edges joined without a NaN
+    (a false line across the chart) or against the unsorted phase grid."""
+    plant = ParametricPlant(lambda s, a, b: a / (s * (s + b)), {"a": (0.6, 1.1), "b": (0.5, 8.0)})
+    tpl = templates(plant, [0.5, 3.0, 30.0], plant.grid(7))
+    b = bd.compute_bounds(tpl, specs.RobustStability(1.2))
+    colours = ["r", "g", "b"]
+    fig, ax = plt.subplots()
+    plotting.plot_bounds(b, ax=ax, label=False, legend=False, color=colours)
+    n_edges = 0
+    for i, c in enumerate(colours):
+        mine = [ln for ln in ax.lines if ln.get_color() == c]
+        x, y = plotting.bound_polyline(b, i)
+        gaps = np.flatnonzero(np.isnan(x))
+        assert gaps.size == len(mine) - 1
+        np.testing.assert_array_equal(np.isnan(y[gaps]), True)
+        xs, ys = np.split(x, gaps), np.split(y, gaps)
+        xs = [xs[0]] + [p[1:] for p in xs[1:]]
+        ys = [ys[0]] + [p[1:] for p in ys[1:]]
+        for ln, px, py in zip(mine, xs, ys, strict=True):
+            lx, ly = (np.asarray(v, float) for v in ln.get_data())
+            np.testing.assert_array_equal(px, lx)
+            np.testing.assert_array_equal(py, ly)
+        n_edges += len(mine)
+    assert n_edges > len(colours)  # some frequency has more than one edge
+    b.active[1] = False
+    x, y = plotting.bound_polyline(b, 1)
+    assert x.size == y.size == 0
+    with pytest.raises(ValueError, match="index of b.omega"):
+        plotting.bound_polyline(b, 3)
     plt.close(fig)

@@ -9,6 +9,8 @@ limits set afterwards.
 
 from __future__ import annotations
 
+from types import MappingProxyType
+
 import control
 import matplotlib as mpl
 import numpy as np
@@ -26,6 +28,8 @@ from .style import subplots
 
 __all__ = [
     "FrequencyLabels",
+    "SPEC_STYLE",
+    "bound_polyline",
     "frequency_labels",
     "nichols_grid",
     "plot_bounds",
@@ -271,12 +275,61 @@ def plot_templates(tpl, ax=None, omega=None, points=False, label=True, color=Non
     return fig, ax
 
 
-_SPEC_STYLE = {
+#: line style of each spec's bounds in :func:`plot_bounds` (matplotlib ``ls``, ``lw`` in pt);
+#: other spec names are drawn solid, 0.8 pt
+SPEC_STYLE = MappingProxyType({
     "stability": dict(ls="--", lw=0.8),
     "tracking": dict(ls=":", lw=1.0),
     "disturbance": dict(ls="-.", lw=0.8),
     "combined": dict(ls="-", lw=1.3),
-}
+})
+
+
+def _edges(b, i, order):
+    """Bound ``i``'s edges that exist somewhere (top edges, then bottom edges): each a
+    magnitude array (dB) over the phases ``b.phases[order]``, NaN where it does not exist."""
+    for edge in (b.hi[i][order], b.lo[i][order]):
+        for m in range(edge.shape[1]):
+            y = np.where(np.isfinite(edge[:, m]), edge[:, m], np.nan)
+            if not np.all(np.isnan(y)):
+                yield y
+
+
+def bound_polyline(b, i: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every edge of one frequency's bound as a single polyline, for one line artist.
+
+    The edges :func:`plot_bounds` draws one line each, joined in the same order with a NaN
+    point between them, so a live chart updates one artist per frequency instead of
+    creating one per edge.
+
+    Parameters
+    ----------
+    b : Bounds
+    i : int
+        Index of the design frequency in ``b.omega``.
+
+    Returns
+    -------
+    phase, magnitude : numpy.ndarray
+        Degrees and dB, equal length; NaN separates the edges. Both empty when the bound is
+        inactive or has no finite edge.
+    """
+    V.instance(b, Bounds, "b", "a qftlab.bounds.Bounds")
+    n = b.omega.size
+    if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < n:
+        raise ValueError(f"i must be an index of b.omega (an int in 0..{n - 1}), got {i!r}")
+    if not b.active[i]:
+        return np.empty(0), np.empty(0)
+    order = np.argsort(b.phases)
+    ph = b.phases[order]
+    gap = np.array([np.nan])
+    xs, ys = [], []
+    for y in _edges(b, i, order):
+        xs += [ph, gap]
+        ys += [y, gap]
+    if not ys:
+        return np.empty(0), np.empty(0)
+    return np.concatenate(xs[:-1]), np.concatenate(ys[:-1])
 
 
 def plot_bounds(bounds, ax=None, omega=None, color=None, label=True, style=None,
@@ -322,7 +375,7 @@ def plot_bounds(bounds, ax=None, omega=None, color=None, label=True, style=None,
     ref = items[0][1]
     idx = _subset(ref, omega)
     cols = _colors(ref.omega.size) if color is None else list(color)
-    sty = dict(_SPEC_STYLE)
+    sty = dict(SPEC_STYLE)
     if style:
         sty.update(style)
     seen = set()
@@ -334,16 +387,11 @@ def plot_bounds(bounds, ax=None, omega=None, color=None, label=True, style=None,
             if not b.active[i]:
                 continue
             c = cols[i] if len(cols) > i else cols[0]
-            lo = b.lo[i][order]
             hi = b.hi[i][order]
-            for edge in (hi, lo):
-                for m in range(edge.shape[1]):
-                    y = np.where(np.isfinite(edge[:, m]), edge[:, m], np.nan)
-                    if np.all(np.isnan(y)):
-                        continue
-                    lab = name if (legend and name not in seen) else None
-                    seen.add(name)
-                    ax.plot(ph, y, color=c, label=lab, **st)
+            for y in _edges(b, i, order):
+                lab = name if (legend and name not in seen) else None
+                seen.add(name)
+                ax.plot(ph, y, color=c, label=lab, **st)
             if label and name == items[-1][0]:
                 top = np.where(np.isfinite(hi), hi, -np.inf).max(axis=1)
                 if np.any(np.isfinite(top)):
