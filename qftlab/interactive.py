@@ -832,21 +832,25 @@ def _readout_html(state: dict) -> str:
     beyond = (f" <span style='color:{RED}'>(a member's loop gain is still ≥ 1 at "
               f"{state['max_T_omega']:.3g} rad/s: 'save' checks further)</span>"
               if state["crossover_beyond_grid"] else "")
+    # the verdict first (summary, then stability and the dense peak), then the margins and
+    # the coefficients; table rows at line-height 1.15 so that the whole readout fits a
+    # 1024 x 800 window with eleven frequencies and a three-line summary
     return (
         "<div class='qftlab-readout' style='font-size:12px;line-height:1.35'>"
         f"<div class='qftlab-summary' style='font-weight:600;color:{GREEN if ok else RED}'>"
         f"{state['summary']}</div>"
-        "<table style='font-size:12px;border-collapse:collapse'><tr><th style='text-align:left'>"
-        "ω (rad/s)</th><th style='text-align:left;padding:0 10px'>margin (dB)</th>"
+        f"<div>nominal stable: {yes(state['nominal_stable'])}, family stable: "
+        f"{yes(state['family_stable'])}; max |T| over family (dense) = "
+        f"<span style='color:{GREEN if rs_ok else RED}'>{state['max_T']:.4f}</span>"
+        f" at {state['max_T_omega']:.3g} rad/s (limit {mu:g}){beyond}</div>"
+        "<table style='font-size:12px;line-height:1.15;border-collapse:collapse'><tr>"
+        "<th style='text-align:left'>ω (rad/s)</th>"
+        "<th style='text-align:left;padding:0 10px'>margin (dB)</th>"
         "<th style='text-align:left'>binding spec</th></tr>"
         + "".join(rows) + "</table>"
         f"<div>{pair}</div><div>{eq11}</div>"
         f"<div>kp = {state['kp']:.5g}, ki = {state['ki']:.5g}, kd = {state['kd']:.5g}; "
-        f"high-frequency gain = {state['high_frequency_gain']:.5g}</div>"
-        f"<div>nominal stable: {yes(state['nominal_stable'])}, family stable: "
-        f"{yes(state['family_stable'])}; max |T| over family (dense) = "
-        f"<span style='color:{GREEN if rs_ok else RED}'>{state['max_T']:.4f}</span>"
-        f" at {state['max_T_omega']:.3g} rad/s (limit {mu:g}){beyond}</div></div>"
+        f"high-frequency gain = {state['high_frequency_gain']:.5g}</div></div>"
     )
 
 
@@ -1493,6 +1497,9 @@ class LoopShaper:
                         for _ in range(n)]
         self._outlines = [ax.plot([], [], color=c, lw=0.7, alpha=0.9, zorder=5, **anim)[0]
                           for c in self._colours]
+        # one line per frequency holds all of its bound's edges (NaN-separated): a spec
+        # edit updates 11 lines instead of building one per edge (53 on the paper's q11)
+        self._bound_lines = [ax.plot([], [], color=c, **anim)[0] for c in self._colours]
         self._title = ax.set_title("", fontsize=9)
         self._title.set_animated(True)
         self._legends = {}
@@ -1595,17 +1602,18 @@ class LoopShaper:
             self.canvas.blit(self.figure.bbox)
 
     def _replace_bounds(self):
-        ax = self.ax
         p = self.problem
-        for art in self._bound_artists:
-            art.remove()
-        before = set(ax.lines)
         shown = self.show_name if self.show_name in p.bounds else "combined"
-        plotting.plot_bounds({shown: p.bounds[shown]}, ax=ax, legend=False, label=False,
-                             color=self._colours[:p.templates.omega.size])
-        self._bound_artists = [ln for ln in ax.lines if ln not in before]
-        for ln in self._bound_artists:
-            ln.set_animated(True)
+        b = p.bounds[shown]
+        style = plotting.SPEC_STYLE.get(shown, dict(ls="-", lw=0.8))
+        empty = (np.empty(0), np.empty(0))
+        for i, ln in enumerate(self._bound_lines):
+            x, y = plotting.bound_polyline(b, i) if i < b.omega.size else empty
+            ln.set_data(x, y)
+            ln.set_linestyle(style["ls"])
+            ln.set_linewidth(style["lw"])
+            ln.set_visible(x.size > 0)
+        self._bound_artists = [ln for ln in self._bound_lines if ln.get_visible()]
         self._title.set_text(f"{p.name}: {shown} bounds and L0")
         self._bounds_for = (self.key, self.specs[self.key], self.show_name)
 

@@ -140,13 +140,15 @@ def test_page_shows_the_saved_optimum_every_control_named_and_fits_1280_and_1024
     data folder named. At 1280×800 the chart, the sliders, the buttons and every margin row
     are inside the window together, nothing overflows sideways and no button label is cut;
     so they are at 1024×800 (the controls beside the chart, not under it). Joint 2 shows its
-    own optimum on another chart.
+    own optimum on another chart; the published PID's longer readout of joint 1 still fits
+    at 1024×800.
 
     Fails if a widget does not render (a widget-manager, ipympl or anywidget mismatch), if a
     slider has no accessible name, if a loaded design is rounded (kd off by up to 1 %), if
     the tab title is the notebook's file name, or on the issue's layout (the readout cut off
     at 200 rad/s at 1280×800, button labels truncated at 1024 px; at 1024 px the controls
-    wrapped under the chart, below the window)."""
+    wrapped under the chart, below the window, and the published PID's readout ran past
+    800 px)."""
     context, page = new_page(browser, viewport={"width": 1280, "height": 800})
     try:
         r = _open(page, server)
@@ -181,6 +183,12 @@ def test_page_shows_the_saved_optimum_every_control_named_and_fits_1280_and_1024
         _assert_pid(r2, doc["loops"]["2"], "joint 2")
         assert "specifications of joint 2" in page.inner_text("body")
         assert wait_chart_change(page, before) != before
+        # the longest readout: the published PID on joint 1 (eight violations, a three-line
+        # summary) still fits 1024 x 800 down to its last line
+        click(page, "joint 1")
+        r3 = click(page, "start from paper")
+        assert r3["summary"].startswith("8 violated"), r3["summary"]
+        _layout_ok(page, 1024, 800)
         assert page.console.errors == [], page.console.errors
         assert all(ICON_CSS in url for url in page.external), page.external
     finally:
