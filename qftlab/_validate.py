@@ -12,7 +12,6 @@ from __future__ import annotations
 import numbers
 from collections.abc import Mapping
 
-import control
 import numpy as np
 
 __all__ = [
@@ -242,6 +241,11 @@ def selection(value, n: int, name: str):
 
 def siso_transfer_function(value, name: str, what: str = "a transfer function"):
     """A SISO ``control.TransferFunction`` (``what`` says what it stands for)."""
+    # heavy (python-control takes about 2 s to import): the app's server validates its own
+    # arguments with this module and never needs it; a caller with a transfer function has
+    # imported it already, so this import costs nothing there
+    import control
+
     if not isinstance(value, control.TransferFunction) or value.ninputs != 1 or (
             value.noutputs != 1):
         raise TypeError(f"{name} must be a SISO control.TransferFunction ({what}), got "

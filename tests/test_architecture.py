@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import ast
 import re
+import subprocess
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -35,8 +37,8 @@ ENGINE_MODULES = {"qftlab._validate", "qftlab._poly", "qftlab._plant_functions",
                   "qftlab.design_check"}
 #: What the engine may not import (prefixes).
 ABOVE_ENGINE = ("qftlab.arm", "qftlab.plotting", "qftlab.interactive", "qftlab.app",
-                "qftlab.paper", "qftlab.workbook")
-FACES = ("qftlab.plotting", "qftlab.interactive", "qftlab.app")
+                "qftlab.app_page", "qftlab.paper", "qftlab.workbook")
+FACES = ("qftlab.plotting", "qftlab.interactive", "qftlab.app", "qftlab.app_page")
 
 #: Third-party packages a function may import locally: optional extras or heavy imports
 #: that only one code path needs (each such line carries a comment).
@@ -52,6 +54,9 @@ ALLOWED_PRIVATE = {
 }
 ALLOWED_LOCAL = {
     ("qftlab.bounds", "scipy.spatial"): "bounds.py: another work item",
+    ("qftlab._validate", "control"): "the app's server (qftlab.app) validates its arguments "
+                                     "with _validate and must not pay python-control's 2 s "
+                                     "import before it binds its port",
 }
 
 
@@ -301,3 +306,15 @@ def test_upward_and_local_imports_are_seen():
     assert {"qftlab.arm.robot", "qftlab.plotting"} <= targets
     assert any(i.target.startswith(ABOVE_ENGINE) for i in found if not i.local)
     assert [(i.target, i.local) for i in found if i.local] == [("qftlab.design", True)]
+
+
+def test_the_app_server_imports_neither_the_engine_nor_python_control():
+    """``python -m qftlab.app`` binds its port before its page's kernel starts; importing the
+    server must not load python-control or the QFT engine (about 2 s on this machine), which
+    only the page (qftlab.app_page, in the kernel) needs. Fails when an engine import is put
+    back at the top of app.py or of a module it imports (e.g. _validate's python-control)."""
+    code = ("import sys, qftlab.app; print(sorted(m for m in ('control', 'scipy', "
+            "'qftlab.interactive', 'qftlab.bounds', 'qftlab.app_page') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=REPO_ROOT)
+    assert out.stdout.strip() == "[]", out.stdout

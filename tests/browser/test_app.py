@@ -33,7 +33,7 @@ from shaper_page import (
 )
 
 from qftlab import paper
-from qftlab.app import paper_problems
+from qftlab.app_page import paper_problems
 from qftlab.controllers import PID
 from qftlab.interactive import KEY_STEP, check_for_save
 from qftlab.io import REPO_ROOT

@@ -12,7 +12,7 @@ import browser_env
 import pandas as pd
 import pytest
 
-from qftlab import app, design, document
+from qftlab import app, app_page, design, document
 from qftlab.controllers import PID, Prefilter
 from qftlab.interactive import check_for_save
 from qftlab.io import REPO_ROOT
@@ -58,7 +58,7 @@ def test_bad_data_folder_is_refused(tmp_path, capsys):
     assert app.main(["--data-dir", str(tmp_path / "missing"), "--no-browser"]) == 2
     assert "not a folder" in capsys.readouterr().err
     with pytest.raises(TypeError, match="data_dir"):
-        app.paper_problems(3)
+        app_page.paper_problems(3)
 
 
 def test_problems_read_design_json_or_recompute_the_optimum(tmp_path):
@@ -72,7 +72,7 @@ def test_problems_read_design_json_or_recompute_the_optimum(tmp_path):
     full = tmp_path / "full"
     full.mkdir()
     shutil.copy(REPO_ROOT / "data" / "design.json", full / "design.json")
-    problems, extra, info = app.paper_problems(full)
+    problems, extra, info = app_page.paper_problems(full)
     assert info["optimum_source"] == "design.json"
     assert extra["design_frequencies"] == committed["design_frequencies"]
     for j, p in problems.items():
@@ -83,7 +83,7 @@ def test_problems_read_design_json_or_recompute_the_optimum(tmp_path):
         assert p.paper is not None
     empty = tmp_path / "empty"
     empty.mkdir()
-    problems2, _, info2 = app.paper_problems(empty)
+    problems2, _, info2 = app_page.paper_problems(empty)
     assert info2["optimum_source"] == "recomputed"
     assert info2["paper_json"] == REPO_ROOT / "data" / "paper.json"
     for p in problems2.values():
@@ -119,7 +119,7 @@ def test_a_mimo_design_with_complex_zeros_loads_exactly_and_its_keys_survive_a_s
     on save."""
     first = {1: PID(10800.0, 270000.0, 300.0), 2: PID(14000.0, 130000.0, 360.0)}
     _mimo_document(tmp_path / "design.json", first)
-    problems, extra, info = app.paper_problems(tmp_path)
+    problems, extra, info = app_page.paper_problems(tmp_path)
     assert info["plants"] == {1: "q11", 2: "q22"}
     p = problems[1]
     assert p.templates.plant.names == ("sample",)
@@ -136,7 +136,7 @@ def test_a_mimo_design_with_complex_zeros_loads_exactly_and_its_keys_survive_a_s
     assert g.kp ** 2 < 4 * g.kd * g.ki  # complex zeros
     doc = _mimo_document(tmp_path / "design.json", optimum)
     assert doc["loops"]["1"]["K"] is None
-    sh = app.build_shaper(tmp_path)
+    sh = app_page.build_shaper(tmp_path)
     assert sh.current_values()["pid"] == g and sh.current_values()["K"] is None
     assert "joint 1 on q11" in sh.info.value
     assert sh.save() is not None, sh.status.value
@@ -160,7 +160,7 @@ def test_a_relaxed_document_keeps_the_workbook_specs():
         doc.update(relaxed=True, stability_margin=2.0, disturbance_scale=10.0,
                    workbook_specs={"stability_margin": 1.2, "disturbance_scale": 1.0})
         (Path(tmp) / "design.json").write_text(json.dumps(doc))
-        problems, extra, _ = app.paper_problems(tmp)
+        problems, extra, _ = app_page.paper_problems(tmp)
     assert all(p.workbook_specs == (1.2, 1.0) for p in problems.values())
     assert extra["stability_margin"] == 1.2 and "disturbance_scale" not in extra
     assert "workbook_specs" not in extra and "relaxed" not in extra
@@ -235,7 +235,7 @@ def test_the_app_starts_both_joints_exactly_on_the_saved_optimum(tmp_path):
     Fails if a loaded design is rounded by a slider (kd off by up to 1 %) or if the data
     folder line disappears after the first spec change (as it did)."""
     shutil.copy(REPO_ROOT / "data" / "design.json", tmp_path / "design.json")
-    shaper = app.build_shaper(tmp_path)
+    shaper = app_page.build_shaper(tmp_path)
     doc = json.loads((tmp_path / "design.json").read_text())
     for j in (1, 2):
         rec = doc["loops"][str(j)]
@@ -252,7 +252,7 @@ def test_a_preheated_page_follows_a_design_json_saved_after_it_was_built(tmp_pat
 
     Fails if a reloaded page serves the optimum of before the last save."""
     shutil.copy(REPO_ROOT / "data" / "design.json", tmp_path / "design.json")
-    shaper = app.build_shaper(tmp_path)
+    shaper = app_page.build_shaper(tmp_path)
     doc = json.loads((tmp_path / "design.json").read_text())
     new = PID(doc["loops"]["1"]["kp"] * 1.01, doc["loops"]["1"]["ki"], doc["loops"]["1"]["kd"])
     doc["loops"]["1"].update(kp=new.kp, K=None, T1=None, T2=None)
