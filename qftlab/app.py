@@ -221,8 +221,10 @@ def main(argv=None) -> int:
         if not preheat or announced:
             announce()
             return
-        print(f"qftlab loop shaper: port bound ({url}), preparing the page (a kernel runs "
-              "its cell) ...", flush=True)
+        # no address yet: a page opened now would wait for the kernel; the address comes
+        # with "listening on", once a page is ready within about two seconds
+        print(f"qftlab loop shaper: port bound ({args.port} on {args.ip}), preparing the page "
+              "(a kernel runs its cell); its address follows when it is ready ...", flush=True)
         loop.call_later(READY_TIMEOUT_S, announce,
                         f" (the page's kernel is not ready after {READY_TIMEOUT_S:g} s; a page "
                         "waits for it)")

@@ -156,6 +156,9 @@ def test_page_shows_the_saved_optimum_every_control_named_and_fits_1280_and_1024
         # the app says it listens (and opens a browser) once its preheated kernel has run
         # the page's cell, not as soon as the port is bound
         assert server.output.index("port bound") < server.output.index("listening on")
+        # and gives no address before then (a page opened early would wait for the kernel)
+        bound = next(ln for ln in server.output.splitlines() if "port bound" in ln)
+        assert "http" not in bound, bound
         doc = _committed()
         rec = doc["loops"]["1"]
         _assert_pid(r, rec, "joint 1 at start")
