@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import signal
 import sys
 import time
 from pathlib import Path
@@ -257,6 +258,11 @@ def main(argv=None) -> int:
     config.VoilaConfiguration.multi_kernel_manager_class = _kernel_manager_class()
     app = Voila(config=config)
     app.initialize(vargv)
+    # Ctrl-C stops the loop between callbacks, as Voilà's SIGTERM does, rather than by
+    # Python's KeyboardInterrupt raised wherever the server happens to be (e.g. inside a
+    # kernel start while the pool refills), which can leave a future that the shutdown
+    # then awaits unresolved
+    signal.signal(signal.SIGINT, app._handle_signal_stop)
     app.start()  # returns after Ctrl-C / SIGTERM, kernels shut down
     print("qftlab loop shaper stopped", flush=True)
     return 0

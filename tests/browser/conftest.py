@@ -137,8 +137,8 @@ class Server:
         return "".join(self.lines)
 
     def stop(self, timeout=20.0, sig=signal.SIGINT) -> int:
-        """Ctrl-C (SIGINT, as a person stops it) or ``sig``; killed if still alive after
-        ``timeout`` s. Returns the exit status."""
+        """Ctrl-C (SIGINT, as a person stops it) or ``sig``; returns the exit status. Still
+        alive after ``timeout`` s: killed, and an AssertionError shows its last output."""
         if self.proc is None or self.proc.poll() is not None:
             return None if self.proc is None else self.proc.returncode
         self.proc.send_signal(sig)
@@ -147,7 +147,9 @@ class Server:
         except subprocess.TimeoutExpired:
             self.proc.kill()
             self.proc.wait()
-            raise
+            raise AssertionError(f"the server did not stop within {timeout:g} s of {sig!r} "
+                                 f"and was killed; its last output:\n{self.output[-4000:]}"
+                                 ) from None
 
 
 def server_env(data_dir: Path, figures_dir: Path | None = None) -> dict:
