@@ -262,7 +262,11 @@ def main(argv=None) -> int:
     # Python's KeyboardInterrupt raised wherever the server happens to be (e.g. inside a
     # kernel start while the pool refills), which can leave a future that the shutdown
     # then awaits unresolved
-    signal.signal(signal.SIGINT, app._handle_signal_stop)
+    def on_ctrl_c(sig, frame):
+        signal.signal(signal.SIGINT, signal.default_int_handler)  # a 2nd Ctrl-C interrupts
+        app._handle_signal_stop(sig, frame)
+
+    signal.signal(signal.SIGINT, on_ctrl_c)
     app.start()  # returns after Ctrl-C / SIGTERM, kernels shut down
     print("qftlab loop shaper stopped", flush=True)
     return 0
