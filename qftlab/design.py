@@ -81,7 +81,25 @@ MARGIN_DB = 0.1
 
 
 class InfeasibleDesignError(ValueError):
-    """No controller of the requested structure meets the specifications."""
+    """No controller of the requested structure meets the specifications.
+
+    The message names the frequency and the spec. Where the search measured by how much it
+    misses, the error also carries it.
+
+    Attributes
+    ----------
+    shortfall_db : float or None
+        By how much the best candidate misses (dB), e.g. a prefilter's margin to the band
+        short of the required one; None where not measured.
+    omega : float or None
+        Where it misses most (rad/s); None where not measured.
+    """
+
+    def __init__(self, message: str, *, shortfall_db: float | None = None,
+                 omega: float | None = None):
+        super().__init__(message)
+        self.shortfall_db = shortfall_db
+        self.omega = omega
 
 
 # ---------------------------------------------------------------------- the optimiser

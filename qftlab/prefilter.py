@@ -138,6 +138,8 @@ def design_prefilter(family, controller, tu, tl, omega=None, p_range=None,
         Where the family's spread of ``|T|`` exceeds ``|Tu|/|Tl|``, naming the frequency and
         by how many dB the loop must move (no prefilter helps there), or when no prefilter up
         to ``max_order`` reaches a non-negative margin (best margin and frequency given).
+        Its ``shortfall_db`` and ``omega`` carry that excess or shortfall (dB, positive) and
+        frequency (rad/s).
     """
     if isinstance(controller, Design):
         controller = controller.controller
@@ -166,7 +168,7 @@ def design_prefilter(family, controller, tu, tl, omega=None, p_range=None,
             f"tracking: the family's spread of |T| exceeds |Tu|/|Tl| by {f_lo[i] - f_hi[i]:.3g} "
             f"dB at omega={w[i]:.4g} rad/s (and at {int(bad.sum())} of {w.size} frequencies "
             "in all); no prefilter can fix it: the loop must reduce the spread there by that "
-            "much")
+            "much", shortfall_db=float(f_lo[i] - f_hi[i]), omega=float(w[i]))
     s = 1j * w
 
     # the margin asked at each frequency: margin_db where the band is at least 4 margin_db
@@ -209,7 +211,7 @@ def design_prefilter(family, controller, tu, tl, omega=None, p_range=None,
             "short at "
             f"omega={w[i]:.4g} rad/s, where the band is {f_hi[i] - f_lo[i]:.3g} dB wide; the "
             "loop must reduce the family's spread of |T| there (more loop gain) or the "
-            "tracking models must allow more")
+            "tracking models must allow more", shortfall_db=-m, omega=float(w[i]))
     num, den = struct.coefficients(x[None])
     kc = float(den[0, -1] / num[0, -1])
     pre = struct.controller(x, kc)

@@ -15,6 +15,8 @@ design frequencies by a gain scan of the closed-loop inequalities member by memb
 closed-loop poles of every member by ``numpy.roots``.
 """
 
+import re
+
 import control
 import numpy as np
 import pytest
@@ -230,8 +232,14 @@ def test_prefilter_for_the_optimum_and_a_spread_too_large(problem, optima):
     d = optima["PID (any zeros)"]
     w_track = np.logspace(-1, 1, 101)  # where the tracking spec holds (0.1-10 rad/s)
     with pytest.raises(design.InfeasibleDesignError,
-                       match=r"short at omega=[\d.]+ rad/s, where the band is [\d.e-]+ dB wide"):
+                       match=r"short at omega=[\d.]+ rad/s, where the band is [\d.e-]+ dB wide"
+                       ) as short:
         design_prefilter(tpl, d, TU, TL, w_track)
+    # the error carries what its message says: shortfall (positive dB) and frequency
+    said = re.search(r"falls ([\d.e-]+) dB short at omega=([\d.]+) rad/s", str(short.value))
+    assert short.value.shortfall_db > 0
+    assert short.value.shortfall_db == pytest.approx(float(said.group(1)), rel=5e-3)
+    assert short.value.omega == pytest.approx(float(said.group(2)), rel=1e-3)
     c = d.controller
     f = 10 ** (6 / 20)
     lifted = PID(c.kp * f, c.ki * f, c.kd * f)
@@ -247,8 +255,11 @@ def test_prefilter_for_the_optimum_and_a_spread_too_large(problem, optima):
     assert (FT <= np.abs(_response(TU, w))[:, None] * (1 + 1e-6)).all()
     assert (FT >= np.abs(_response(TL, w))[:, None] * (1 - 1e-6)).all()
     weak = PID(c.kp / 10, c.ki / 10, c.kd / 10)
-    with pytest.raises(design.InfeasibleDesignError, match=r"spread.*dB at omega="):
+    with pytest.raises(design.InfeasibleDesignError, match=r"spread.*dB at omega=") as wide:
         design_prefilter(tpl, weak, TU, TL, w_track)
+    said = re.search(r"by ([\d.e-]+) dB at omega=([\d.]+) rad/s", str(wide.value))
+    assert wide.value.shortfall_db == pytest.approx(float(said.group(1)), rel=5e-3)
+    assert wide.value.omega == pytest.approx(float(said.group(2)), rel=1e-3)
     # above 10 rad/s, where the tracking spec was not imposed, the optimum's own spread
     # exceeds Tu/Tl (about 2.4 dB near 21 rad/s): the default grid (the design frequencies'
     # span) finds it
